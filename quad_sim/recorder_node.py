@@ -29,6 +29,7 @@ NODE_NAME = 'bag_recorder'
 # topic (relative names resolve in the node's namespace), type, QoS
 TOPICS = (
     ('odom', 'nav_msgs/msg/Odometry', DATA_QOS),
+    ('ground_truth', 'nav_msgs/msg/Odometry', DATA_QOS),
     ('reference', 'trajectory_msgs/msg/MultiDOFJointTrajectory', LATCHED_QOS),
     ('reference_path', 'nav_msgs/msg/Path', LATCHED_QOS),
     ('rotor_cmd', 'sensor_msgs/msg/JointState', DATA_QOS),

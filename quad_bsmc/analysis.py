@@ -45,8 +45,10 @@ class RunData:
     """
     Per-step arrays of a recorded run (as closed_loop.Log, plus what only a bag has).
 
-    :param t: step times [s]; meas (N, 12); ref (N, 12); att_ref (N, 2) [rad];
-        rotor_speeds (N, 4) [rad/s]; saturated (N,); out (N, N_OUT) controller outputs
+    :param t: step times [s]; meas (N, 12) the odometry the controller was given; ref (N, 12);
+        att_ref (N, 2) [rad]; rotor_speeds (N, 4) [rad/s]; saturated (N,); out (N, N_OUT)
+        controller outputs; truth (N, 12) the true state from ground_truth, or None if the
+        bag has none (odometry without noise or delay is the true state)
     """
 
     t: np.ndarray
@@ -62,6 +64,12 @@ class RunData:
     warning: str = None
     param_events: list = field(default_factory=list)
     vehicle_source: str = ''
+    truth: np.ndarray = None
+
+    @property
+    def state(self):
+        """The true state (N, 12): ground_truth if recorded, else the odometry."""
+        return self.truth if self.truth is not None else self.meas
 
 
 def _param_value(v):
@@ -103,6 +111,7 @@ class _Steps:
 
     def __init__(self):
         self.odom, self.att, self.speeds, self.state, self.refs = {}, {}, {}, {}, {}
+        self.truth = {}
         self.events = []
 
     def reference_point(self, t_ns, tr, vel, acc, e):
@@ -122,6 +131,7 @@ class _Steps:
 
 _FAST_TYPES = {
     'odom': 'nav_msgs/msg/Odometry',
+    'ground_truth': 'nav_msgs/msg/Odometry',
     'attitude_reference': 'geometry_msgs/msg/Vector3Stamped',
     'rotor_speeds': 'sensor_msgs/msg/JointState',
     'controller_state': 'std_msgs/msg/Float64MultiArray',
@@ -147,11 +157,11 @@ def _collect_fast(reader, topics, steps, tick):
     for i, (topic, _, data) in enumerate(reader.messages(data_topics)):
         tick(i)
         kind = kinds[topic]
-        if kind == 'odom':
+        if kind in ('odom', 'ground_truth'):
             t, o = cf.odometry(data)
             m = np.empty(12)
             odom_to_state(o, m)
-            steps.odom[t] = m
+            (steps.odom if kind == 'odom' else steps.truth)[t] = m
         elif kind == 'rotor_speeds':
             t, v = cf.joint_state_velocity(data)
             steps.speeds[t] = tuple(v)
@@ -191,14 +201,15 @@ def _collect_generic(reader, topics, steps, tick):
     for i, (topic, _, msg) in enumerate(items):
         tick(i)
         name = topic.rsplit('/', 1)[-1]
-        if name == 'odom':
+        if name in ('odom', 'ground_truth'):
             st = msg.header.stamp
             p, q = msg.pose.pose.position, msg.pose.pose.orientation
             v, w = msg.twist.twist.linear, msg.twist.twist.angular
             o[:] = (p.x, p.y, p.z, q.x, q.y, q.z, q.w, v.x, v.y, v.z, w.x, w.y, w.z)
             m = np.empty(12)
             odom_to_state(o, m)
-            steps.odom[st.sec * 1_000_000_000 + st.nanosec] = m
+            (steps.odom if name == 'odom' else steps.truth)[
+                st.sec * 1_000_000_000 + st.nanosec] = m
         elif name == 'attitude_reference':
             st = msg.header.stamp
             steps.att[st.sec * 1_000_000_000 + st.nanosec] = (msg.vector.x, msg.vector.y)
@@ -249,8 +260,8 @@ def load_run(bag, progress=None, decode_progress=None):
     from quad_bsmc.cdr_fast import NotFast
     reader = BagReader(bag, recover=True, progress=progress)
     bag_dir = bag if os.path.isdir(bag) else None
-    want = {'/odom', '/attitude_reference', '/rotor_speeds', '/controller_state',
-            '/reference', '/parameter_events'}
+    want = {'/odom', '/ground_truth', '/attitude_reference', '/rotor_speeds',
+            '/controller_state', '/reference', '/parameter_events'}
     topics = [t for t in reader.topics if t in want or t.rsplit('/', 1)[-1] in
               {w[1:] for w in want}]
     n_total = sum(reader.counts.get(t, 0) for t in topics)
@@ -270,10 +281,11 @@ def load_run(bag, progress=None, decode_progress=None):
                                       steps.refs)
     if not odom:
         raise ValueError(f'{bag}: no odometry messages')
-    keys = sorted(k for k in odom if k in att and k in speeds and k in refs)
+    keys = sorted(k for k in odom if k in att and k in speeds and k in refs
+                  and (not steps.truth or k in steps.truth))
     if not keys:
         raise ValueError(f'{bag}: no step has odometry, reference, attitude_reference and '
-                         'rotor_speeds together')
+                         'rotor_speeds (and ground_truth, if recorded) together')
     n = len(keys)
     dt_ns = keys[1] - keys[0] if n > 1 else 1_000_000
     out = np.array([state.get(k, np.full(cc.N_OUT, np.nan)) for k in keys])
@@ -288,7 +300,8 @@ def load_run(bag, progress=None, decode_progress=None):
         rotor_speeds=np.array([speeds[k] for k in keys]),
         saturated=sat, out=out, dt=dt_ns * 1e-9,
         vehicle=vehicle, info=_info_of(bag_dir), warning=reader.warning,
-        param_events=events, vehicle_source=vehicle_source)
+        param_events=events, vehicle_source=vehicle_source,
+        truth=np.array([steps.truth[k] for k in keys]) if steps.truth else None)
 
 
 def run_metrics(run, step_axes=()):
@@ -297,7 +310,7 @@ def run_metrics(run, step_axes=()):
     scales = metrics.chattering_scales(v['vehicle.mass'], v['vehicle.g'],
                                        v['vehicle.arm_length'], v['vehicle.k_thrust'],
                                        v['vehicle.b_drag'], v['vehicle.omega_max'])
-    res = metrics.compute(run.t, run.meas, run.ref, run.att_ref,
+    res = metrics.compute(run.t, run.state, run.ref, run.att_ref,
                           metrics.remix(run.rotor_speeds, v), run.rotor_speeds, run.saturated,
                           run.dt, scales, diverged=bool(run.info.get('diverged', False)),
                           step_axes=step_axes)

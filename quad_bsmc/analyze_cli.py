@@ -91,7 +91,7 @@ def diverged_in_data(run):
     """
     from quad_sim.config import defaults, PLANT_SPECS
     plant = defaults(PLANT_SPECS, ('vehicle.yaml',), ('plant_sim',))
-    m = run.meas
+    m = run.state
     bad = (~np.all(np.isfinite(m), axis=1)
            | (np.abs(np.nan_to_num(m[:, 6:8], nan=np.inf)) >= plant['plant.diverge_angle'])
            .any(axis=1)

@@ -77,7 +77,7 @@ def figure_position(runs):
     for i, (label, run) in enumerate(runs):
         for j, ax in enumerate(axes):
             ax.plot(run.t, run.ref[:, j], **_style(label, 'reference', i))
-            ax.plot(run.t, run.meas[:, j], **_style(label, 'actual', i))
+            ax.plot(run.t, run.state[:, j], **_style(label, 'actual', i))
     for j, ax in enumerate(axes):
         ax.set_ylabel(f'{_AXIS[j]} [m]')
         ax.grid(True, alpha=0.3)
@@ -97,7 +97,7 @@ def figure_attitude(runs):
         desired = (run.att_ref[:, 0], run.att_ref[:, 1], run.ref[:, 9])
         for j, ax in enumerate(axes):
             ax.plot(run.t, desired[j], **_style(label, 'commanded', i))
-            ax.plot(run.t, run.meas[:, 6 + j], **_style(label, 'actual', i))
+            ax.plot(run.t, run.state[:, 6 + j], **_style(label, 'actual', i))
     for j, ax in enumerate(axes):
         ax.set_ylabel(f'{names[j]} [rad]')
         ax.grid(True, alpha=0.3)
@@ -158,7 +158,7 @@ def figure_path3d(runs):
     ax = fig.add_subplot(projection='3d')
     for i, (label, run) in enumerate(runs):
         ax.plot(run.ref[:, 0], run.ref[:, 1], run.ref[:, 2], **_style(label, 'reference', i))
-        ax.plot(run.meas[:, 0], run.meas[:, 1], run.meas[:, 2], **_style(label, 'actual', i))
+        ax.plot(run.state[:, 0], run.state[:, 1], run.state[:, 2], **_style(label, 'actual', i))
     ax.set_xlabel('x [m]')
     ax.set_ylabel('y [m]')
     ax.set_zlabel('z [m]')

@@ -37,8 +37,6 @@ BOUND_T0 = 5.0        # [s] 'bounded' is judged after take-off (MODEL.md 6 windo
 BOUND_POS = 0.5       # [m] 'bounded': ‖p - p_d‖ stays below this for t >= BOUND_T0
 AGREE_REL = 1e-6      # [-] graph vs in-process agreement required on every metric
 SUMMARY_RUNS = ('compare_bsc', 'compare_smc', 'compare_bsmc')   # records kept for figures
-SENSOR_PARAMS = ('odom_noise.pos_std', 'odom_noise.att_std', 'odom_noise.vel_std',
-                 'odom_noise.rate_std', 'odom_noise.seed', 'odom_delay')
 
 # The paper's numbers as MODEL.md 5 lists them (Tables 3-5 totals, per-axis values where the
 # text has them). Step metrics: rise [s], settling [s], overshoot [-]; yaw: 'reached within' [s].
@@ -172,16 +170,6 @@ def run_in_process(item, duration=None):
                   diverged_at=log.diverged_at)
 
 
-def plant_has_sensor_params():
-    """Return True if plant_sim declares the odometry noise/delay parameters."""
-    try:
-        from quad_sim.plant_node import PLANT_NODE_SPECS
-    except ImportError:
-        return False
-    names = {s.name for s in PLANT_NODE_SPECS}
-    return all(n in names for n in SENSOR_PARAMS)
-
-
 def run_graph(item, bag_root, duration=None, domain_id=None, timeout=5.0):
     """
     Fly one suite item through the four-process graph (quad_sim.bringup); return a Record.
@@ -208,19 +196,13 @@ def run_graph(item, bag_root, duration=None, domain_id=None, timeout=5.0):
         argv += ['--params-file', pf]
     args = bringup.parse_args(argv)
     scn, node_params = bringup.build_run(args)
-    if has_sensor_model(scn):
-        noise = scn.odom_noise
-        node_params['plant_sim'].update({
-            'odom_noise.pos_std': noise['pos_std'], 'odom_noise.att_std': noise['att_std'],
-            'odom_noise.vel_std': noise['vel_std'], 'odom_noise.rate_std': noise['rate_std'],
-            'odom_noise.seed': int(noise['seed']), 'odom_delay': scn.odom_delay})
     bag_path = os.path.abspath(os.path.join(bag_root, name))
     code, message, info = bringup.run_graph(args, scn, node_params, bag_path)
     if code not in (0, 4) or not os.path.isdir(bag_path):
         raise RuntimeError(f'{item.label}: graph run failed (exit {code}): {message}')
     run = load_run(bag_path)
     v = dict(run.vehicle)
-    return Record(t=run.t, state=run.meas, ref=run.ref, att_ref=run.att_ref,
+    return Record(t=run.t, state=run.state, ref=run.ref, att_ref=run.att_ref,
                   rotor_speeds=run.rotor_speeds, rotor_cmd=run.out[:, cc.O_W:cc.O_W + 4],
                   saturated=run.saturated, s=run.out[:, cc.O_S:cc.O_S + 6], dt=run.dt,
                   vehicle=v,
@@ -361,7 +343,6 @@ def run_suite(name='paper', mode='in-process', out='docs/results', duration=None
     for it in items:
         controller_params(it)
     say = progress or (lambda s: None)
-    sensors_in_graph = mode == 'graph' and plant_has_sensor_params()
     if mode == 'graph' and bag_root is None:
         stamp = datetime.datetime.now().strftime('%Y%m%d_%H%M%S')
         bag_root = os.path.abspath(os.path.join('bags', f'suite_{name}_{stamp}'))
@@ -374,10 +355,6 @@ def run_suite(name='paper', mode='in-process', out='docs/results', duration=None
         notes = []
         t0 = time.monotonic()
         run_mode = mode
-        if mode == 'graph' and has_sensor_model(scn) and not sensors_in_graph:
-            run_mode = 'in-process'
-            notes.append('flown in-process: plant_sim has no odometry noise/delay '
-                         'parameters yet')
         if run_mode == 'graph':
             rec = run_graph(it, bag_root, duration=duration, domain_id=domain_id)
         else:

@@ -108,7 +108,10 @@ def build_run(args):
         'duration': scn.duration, 'lockstep': not args.realtime,
         'command_timeout': args.timeout, 'wait_subscribers': 2,
         'wind.scale': scn.wind_scale,
+        'odom_delay': scn.odom_delay,
     })
+    for k, v in scn.odom_noise.items():
+        plant_run['odom_noise.' + k] = int(v) if k == 'seed' else float(v)
     for k in ('amplitude', 'frequency', 'phase', 'gust_width', 'gust_x', 'gust_y', 'gust_z'):
         plant_run['wind.' + k] = wm[k]
     traj = {'trajectory.kind': scn.kind, 'duration': scn.duration,

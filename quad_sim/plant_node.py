@@ -11,6 +11,13 @@ Publishes odom (nav_msgs/Odometry), rotor_speeds (sensor_msgs/JointState, applie
 disturbance (geometry_msgs/AccelStamped: linear [m/s^2; world], angular [rad/s^2]) and
 /clock; subscribes rotor_cmd (sensor_msgs/JointState, velocity [rad/s]).
 
+Odometry sensor model (quad_sim.sensors, off by default): Gaussian noise odom_noise.* (seeded
+once per run with odom_noise.seed) and a transport delay odom_delay, applied to what odom
+carries; the message is stamped with the step it is delivered at (the controller answers it
+for that step). With either on, ground_truth (nav_msgs/Odometry, same frames) carries the true
+state of the step, for the analysis; with both off odom is the true state and ground_truth is
+not published.
+
 Exit codes: 0 done, 2 bad parameters, 3 a peer went silent (lockstep timeout), 4 diverged.
 """
 
@@ -28,6 +35,7 @@ from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 
 from quad_sim import model as qm
+from quad_sim import sensors
 from quad_sim.config import (ConfigError, defaults, load_yaml, config_path, ParamSpec,
                              PLANT_SPECS, validate, VEHICLE_SPECS)
 from quad_sim.disturbances import wind_array, wind_eval
@@ -63,10 +71,26 @@ RUN_SPECS = (
               size=4),
     ParamSpec('wind.gust_z', 'floats', 'z gust +start, +end, -start, -end', 's', 0.0, 1e7,
               size=4),
+    ParamSpec('odom_noise.pos_std', 'float', 'odometry position noise std dev (world ENU)', 'm',
+              0.0, 100.0),
+    ParamSpec('odom_noise.att_std', 'float', 'odometry Euler-angle noise std dev', 'rad',
+              0.0, 3.2),
+    ParamSpec('odom_noise.vel_std', 'float', 'odometry velocity noise std dev (world ENU)',
+              'm/s', 0.0, 100.0),
+    ParamSpec('odom_noise.rate_std', 'float', 'odometry body-rate noise std dev (body FLU)',
+              'rad/s', 0.0, 100.0),
+    ParamSpec('odom_noise.seed', 'int', 'seed of the odometry noise generator', '-', 0,
+              2**31 - 1),
+    ParamSpec('odom_delay', 'float', 'transport delay of odom (rounded to whole steps)', 's',
+              0.0, 1.0),
 )
+SENSOR_PARAMS = ('odom_noise.pos_std', 'odom_noise.att_std', 'odom_noise.vel_std',
+                 'odom_noise.rate_std', 'odom_noise.seed', 'odom_delay')
 RUN_DEFAULTS = {'duration': 0.0, 'lockstep': True, 'realtime_factor': 1.0,
                 'command_timeout': 5.0, 'failsafe_grace': 0.5, 'failsafe_thrust': 0.9,
-                'wait_subscribers': 1}
+                'wait_subscribers': 1, 'odom_noise.pos_std': 0.0, 'odom_noise.att_std': 0.0,
+                'odom_noise.vel_std': 0.0, 'odom_noise.rate_std': 0.0, 'odom_noise.seed': 1,
+                'odom_delay': 0.0}
 PLANT_NODE_SPECS = VEHICLE_SPECS + PLANT_SPECS + RUN_SPECS
 DISCOVERY_SETTLE = 3.5  # [s] peers matched this long before step 0 (see wait_peers)
 
@@ -112,12 +136,20 @@ class PlantNode(Node):
                                    'gust_y', 'gust_z')}, vals['wind.scale'])
         except ValueError as exc:
             raise ConfigError(f'parameters: wind: {exc}') from None
+        noise = {k: vals['odom_noise.' + k] for k in sensors.NOISE_KEYS + ('seed',)}
+        self.std, n_delay, seed = sensors.sensor_config(noise, vals['odom_delay'], self.dt)
+        self.dbuf = sensors.delay_buffer(n_delay)
+        self.sensed = sensors.noisy(self.std) or n_delay > 0
+        if sensors.noisy(self.std):
+            sensors.seed(seed)   # once per run, on the thread that steps (as closed_loop.run)
         self.s = qm.initial_state()
         self.k = 0
         self.n_steps = int(round(vals['duration'] / self.dt)) if vals['duration'] > 0 else None
         self.pub_clock = self.create_publisher(Clock, '/clock', DATA_QOS)
-        self.pub_odom = self.create_publisher(type(odom_msg(np.zeros(N_ODOM), 0)), 'odom',
-                                              DATA_QOS)
+        odom_type = type(odom_msg(np.zeros(N_ODOM), 0))
+        self.pub_odom = self.create_publisher(odom_type, 'odom', DATA_QOS)
+        self.pub_truth = (self.create_publisher(odom_type, 'ground_truth', DATA_QOS)
+                          if self.sensed else None)
         self.pub_speeds = self.create_publisher(JointState, 'rotor_speeds', DATA_QOS)
         self.pub_dist = self.create_publisher(AccelStamped, 'disturbance', DATA_QOS)
         self.sub_cmd = self.create_subscription(JointState, 'rotor_cmd', self._on_cmd, DATA_QOS,
@@ -130,6 +162,8 @@ class PlantNode(Node):
         self.refused = Throttle()
         self.stale = 0
         self._o = np.zeros(N_ODOM)
+        self._o_meas = np.zeros(N_ODOM)
+        self._o_pub = np.zeros(N_ODOM)
         self._d = np.zeros(6)
         self._w = np.zeros(4)
         # outgoing messages as serialized templates (only stamps and values change)
@@ -183,8 +217,15 @@ class PlantNode(Node):
         if qm.diverged(self.s, self.vals['plant.diverge_angle'],
                        self.vals['plant.diverge_position']):
             raise Diverged(f'diverged at t = {t_ns * 1e-9:.3f} s')
-        state_to_odom(self.s, self.model, self._o)
-        self._odom.publish(self.pub_odom, t_ns, self._o.tolist())
+        if self.sensed:
+            sensors.measure(self.s, self.model, self.std, self._o_meas)
+            sensors.delay_odom(self.dbuf, self.k, self._o_meas, self._o_pub)
+            self._odom.publish(self.pub_odom, t_ns, self._o_pub.tolist())
+            state_to_odom(self.s, self.model, self._o)
+            self._odom.publish(self.pub_truth, t_ns, self._o.tolist())
+        else:
+            state_to_odom(self.s, self.model, self._o)
+            self._odom.publish(self.pub_odom, t_ns, self._o.tolist())
         self.sim_time.set(t_ns)
         self._clock.publish(self.pub_clock, t_ns, ())
         wind_eval(self.wp, (self.k * self.dt_ns) * 1e-9, self._d)
@@ -284,8 +325,8 @@ class PlantNode(Node):
 
     def flush(self, timeout=5.0):
         """Wait until every subscriber acknowledged what was published."""
-        flush_publishers((self.pub_clock, self.pub_odom, self.pub_speeds, self.pub_dist),
-                         timeout)
+        pubs = (self.pub_clock, self.pub_odom, self.pub_speeds, self.pub_dist, self.pub_truth)
+        flush_publishers([p for p in pubs if p is not None], timeout)
 
 
 def main(args=None):

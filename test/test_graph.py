@@ -129,3 +129,38 @@ def test_bringup_rejects_bad_input_before_starting(tmp_path):
         assert 'Traceback' not in res.stderr
         assert len(res.stderr.strip().splitlines()) == 1
     assert list(tmp_path.iterdir()) == []
+
+
+def test_graph_with_noise_delay_and_lag_equals_in_process(tmp_path):
+    """Given the scenario with motor lag, odometry noise and delay (all_bsmc), the graph
+    gives, bit for bit, the odometry and true state of the in-process loop: plant_sim seeds
+    the same generator, draws in the same order and delays by the same steps; ground_truth
+    holds one message per step and the metrics (on the true state) agree to 1e-6."""
+    from rosbags.rosbag2 import Reader
+    from quad_bsmc.analysis import bag_metrics, load_run
+    dur = 2.0
+    env = dict(os.environ)
+    res = subprocess.run([sys.executable, '-m', 'quad_sim.bringup', '--scenario', 'all_bsmc',
+                          '--duration', str(dur), '--bag-dir', str(tmp_path), '--bag-name',
+                          'sensed', '--quiet'], env=env, capture_output=True, text=True,
+                         timeout=300)
+    assert res.returncode == 0, res.stderr[-2000:]
+    bag = tmp_path / 'sensed'
+    run = load_run(str(bag))
+    veh = defaults(VEHICLE_SPECS, ('vehicle.yaml',), ('plant_sim',))
+    pl = defaults(PLANT_SPECS, ('vehicle.yaml',), ('plant_sim',))
+    scn = get_scenario('all_bsmc').with_(duration=dur)
+    assert scn.odom_delay > 0 and scn.odom_noise['pos_std'] > 0 and scn.tau_m > 0
+    log = closed_loop.run(scn, veh, pl, default_params())
+    assert run.truth is not None and run.truth.shape == log.truth.shape
+    assert (run.meas == log.meas).all()
+    assert (run.truth == log.truth).all()
+    assert abs(run.meas[:, 0:3] - run.truth[:, 0:3]).max() > 3 * scn.odom_noise['pos_std']
+    m_core = metrics.from_log(log, dict(veh, **{'vehicle.mass': scn.mass,
+                                                'vehicle.tau_m': scn.tau_m}))
+    m_bag = bag_metrics(str(bag))
+    for axis, val in m_core['iae'].items():
+        assert m_bag['iae'][axis] == pytest.approx(val, rel=1e-6, abs=0.0), axis
+    with Reader(bag) as reader:
+        counts = {c.topic: c.msgcount for c in reader.connections}
+    assert counts['/ground_truth'] == counts['/odom'] == int(round(dur / 0.001))

@@ -17,14 +17,13 @@ as such and its error integrals are not printed as if they meant something.
 import argparse
 import base64
 import html
-import json
 import math
 import os
 import sys
 import tempfile
 
 import numpy as np
-from quad_sim.cli import EXIT_FAIL, EXIT_OK, EXIT_USAGE, UsageError, UsageParser
+from quad_sim.cli import EXIT_FAIL, EXIT_OK, EXIT_USAGE, json_text, UsageError, UsageParser
 
 AXES = ('x', 'y', 'z', 'phi', 'theta', 'psi', 'total')
 PROGRESS_MIN_BYTES = 8 << 20     # show progress from this bag size on (about 15 s of run)
@@ -404,11 +403,6 @@ def _html(title, md_lines, figures):
 
 
 # --------------------------------------------------------------------------- command line
-def _json_safe(obj):
-    return json.loads(json.dumps(obj, default=lambda o: o.tolist() if hasattr(o, 'tolist')
-                                 else str(o)))
-
-
 def parse_args(argv):
     """Parse the command line."""
     ap = UsageParser(
@@ -476,7 +470,7 @@ def run(args, out=None, err=None):
             doc = mets[0]
         else:
             doc = {'a': mets[0], 'b': mets[1], 'difference': difference(*mets)}
-        out.write(json.dumps(_json_safe(doc), indent=2) + '\n')
+        out.write(json_text(doc) + '\n')
     else:
         out.write((table(mets[0]) if len(mets) == 1 else comparison(*mets)) + '\n')
         if args.plots:

@@ -19,3 +19,29 @@ class UsageParser(argparse.ArgumentParser):
     def error(self, message):
         """Print one line pointing at --help and exit 2."""
         self.exit(EXIT_USAGE, f'{self.prog}: {message} (see --help)\n')
+
+
+def plain(obj):
+    """
+    Return obj as plain JSON data: numpy scalars and arrays become numbers and lists, and
+    non-finite floats (a metric that is undefined, e.g. a chattering index of a run shorter
+    than its window) become None, so that the text is strict JSON (RFC 8259 has no NaN).
+    """
+    import math
+    if isinstance(obj, dict):
+        return {str(k): plain(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [plain(v) for v in obj]
+    if hasattr(obj, 'tolist'):
+        return plain(obj.tolist())
+    if isinstance(obj, float):
+        return obj if math.isfinite(obj) else None
+    if obj is None or isinstance(obj, (bool, int, str)):
+        return obj
+    return str(obj)
+
+
+def json_text(obj, indent=2):
+    """Return obj (see plain()) as strict JSON text."""
+    import json
+    return json.dumps(plain(obj), indent=indent, allow_nan=False)

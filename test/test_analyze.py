@@ -64,15 +64,21 @@ def test_json_has_interface_keys_and_equals_bag_metrics(run_bag):
     rc, out, err = _cli(run_bag, '--json')
     assert rc == 0, err
     assert err == ''
-    m = json.loads(out)
+
+    def no_constants(name):
+        raise AssertionError(f'{name} is not JSON')
+    m = json.loads(out, parse_constant=no_constants)   # strict JSON: no NaN/Infinity
     for key in METRIC_KEYS:
         assert key in m
     for key in ('iae', 'ise', 'itae'):
         assert set(m[key]) == {'x', 'y', 'z', 'phi', 'theta', 'psi', 'total'}
     assert m['diverged'] is False and m['duration_s'] == pytest.approx(DURATION)
     ref = analysis.bag_metrics(str(run_bag), step_axes=(2,))
+    # a 1 s run is shorter than the chattering window: undefined, null in JSON
+    assert math.isnan(ref['chattering_index']) and m['chattering_index'] is None
     for key in METRIC_KEYS:
-        assert _same(m[key], ref[key]), key
+        if key != 'chattering_index':
+            assert _same(m[key], ref[key]), key
 
 
 def test_fast_reader_equals_full_decoding(run_bag, monkeypatch):

@@ -234,7 +234,8 @@ def setup(scenario, vehicle, plant_opts, ctrl_params, x0=None, duration=None):
     tpad = np.zeros(N_TP)
     tpad[:len(tp)] = tp
     dur = scenario.duration if duration is None else duration
-    return RunSetup(p=vp.pack(plant_opts['plant.model']), c=ctrl.c, law=scenario.law,
+    substep = plant_opts['plant.dt'] / plant_opts['plant.substeps']
+    return RunSetup(p=vp.pack(plant_opts['plant.model'], substep), c=ctrl.c, law=scenario.law,
                     kind=int(kind), tp=tpad, wp=scenario.wind_arrays(),
                     n_steps=int(round(dur / dt)), dt=dt,
                     substeps=int(plant_opts['plant.substeps']),

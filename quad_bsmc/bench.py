@@ -50,7 +50,7 @@ def core_inputs(scenario):
     veh['vehicle.mass'] = scenario.mass
     veh['vehicle.tau_m'] = scenario.tau_m
     vp = qm.VehicleParams(**{k.split('.', 1)[1]: v for k, v in veh.items()})
-    p = vp.pack(pl['plant.model'])
+    p = vp.pack(pl['plant.model'], pl['plant.dt'] / pl['plant.substeps'])
     dt = pl['plant.dt']
     cp = default_params()
     cp.update(veh)

@@ -10,8 +10,14 @@ controller_state (std_msgs/Float64MultiArray, fields named in layout.dim[0].labe
 Parameters (all typed, with descriptors): law, options, '<law>.<channel>.<gain>' gains and the
 'vehicle.*' model constants. A set is validated whole in the on-set callback (a rejected set
 changes nothing and says why) and applied in the post-set callback, at the next step.
-Non-finite or malformed input is refused and counted; the controller then holds its last
-command (hover speeds before the first one), so it never publishes a non-finite speed.
+Non-finite or malformed input is refused and counted (one throttled warning per second);
+the controller never publishes a non-finite or negative speed:
+* a refused odometry message is answered with the last command (hover speeds before the
+  first one); an unreadable one (bad CDR, no trustworthy stamp) is not answered;
+* a refused reference message leaves its steps without a reference point: their states are
+  answered holding the position and yaw of the last valid reference point before them (zero
+  velocity and acceleration), or, before any valid point, the position and yaw where the
+  vehicle is when the hold starts; the hold ends at the first step with a valid point.
 """
 
 import bisect
@@ -25,7 +31,6 @@ from geometry_msgs.msg import Vector3Stamped
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
-from rclpy.serialization import deserialize_message
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray, MultiArrayDimension
 from trajectory_msgs.msg import MultiDOFJointTrajectory
@@ -36,15 +41,17 @@ from quad_bsmc.controllers import (check_consistency, CONTROLLER_NODE, CONTROLLE
                                    Controller, default_params)
 from quad_sim.config import ConfigError, PLANT_SPECS, validate, defaults
 from quad_sim.frames import odom_to_state, quat_to_euler
-from quad_sim.messages import odom_array, odom_problem, reference_rows
+from quad_sim.messages import FIELD_LIMIT, odom_array, odom_problem, reference_rows
 from quad_sim.ros_common import (cdr_odometry, cdr_trajectory_points, CdrTemplate, current_values,
-                                 DATA_QOS, declare_specs, flush_publishers, init_ros, LATCHED_QOS,
-                                 make_executor, rotor_joint_template, rotor_joint_values, SimTime,
-                                 spin_until_stopped, stamp_ns, Throttle)
+                                 DATA_QOS, declare_specs, deserialize_checked, flush_publishers,
+                                 init_ros, LATCHED_QOS, make_executor, rotor_joint_template,
+                                 rotor_joint_values, SimTime, spin_until_stopped, stamp_ns,
+                                 Throttle)
 from quad_sim.trajectories import N_REF_CTRL, R_A, R_DDPSI, R_DPSI, R_P, R_PSI, R_V
 
 STATE_LABELS = ('stamp_s',) + cc.OUT_LABELS
 PENDING_MAX = 1000  # states kept while their reference point has not arrived
+REFUSED_SPANS_MAX = 1000  # time spans of refused references kept
 NODE_SPECS = CONTROLLER_SPECS + (PLANT_SPECS[1],)   # plant.dt: the control period
 
 
@@ -70,10 +77,25 @@ def fast_reference_rows(data):
     r[:, R_DPSI] = a[:, 12]
     r[:, R_A:R_A + 3] = a[:, 13:16]
     r[:, R_DDPSI] = a[:, 18]
-    qn = np.sqrt(a[:, 3] * a[:, 3] + a[:, 4] * a[:, 4] + a[:, 5] * a[:, 5] + a[:, 6] * a[:, 6])
-    if not (np.all(np.isfinite(r)) and np.all(np.abs(qn - 1.0) <= 1e-3)):
-        return None
+    qn = np.array([math.hypot(*p[3:7]) for p in points])  # as reference_rows: no overflow
+    if not (np.all(np.abs(r) <= FIELD_LIMIT) and np.all(np.abs(qn - 1.0) <= 1e-3)):
+        return None   # (NaN fails every comparison)
     return [(t0 + p[-1], r[i]) for i, p in enumerate(points)]
+
+
+def reference_span(data):
+    """Return (first, last) point times [ns] of a serialized reference, None if none."""
+    try:
+        t0, points = cdr_trajectory_points(data)
+        times = [t0 + p[-1] for p in points]
+    except ValueError:
+        try:
+            msg = deserialize_checked(data, MultiDOFJointTrajectory)
+        except ValueError:
+            return None
+        t0 = stamp_ns(msg.header.stamp)
+        times = [t0 + stamp_ns(p.time_from_start) for p in msg.points]
+    return (min(times), max(times)) if times else None
 
 
 def _same_rows(a, b):
@@ -102,6 +124,11 @@ class ControllerNode(Node):
         self.pending_odom = collections.deque(maxlen=PENDING_MAX)
         self.refused_odom = Throttle()
         self.refused_ref = Throttle()
+        # (first, last) point times [ns] of refused references: their steps fly on a hold
+        self._refused_spans = collections.deque(maxlen=REFUSED_SPANS_MAX)
+        self._hold = None          # the reference row held (None: not holding)
+        self._hold_what = ''       # what it holds, for the warning
+        self.held_ref = Throttle()  # steps answered on a held reference
         self.fallbacks = 0
         self.steps = 0
         self.last_cmd = None
@@ -170,18 +197,22 @@ class ControllerNode(Node):
             if rows is not None:
                 if self._fast_refs:
                     return rows
-                full = reference_rows(deserialize_message(data, MultiDOFJointTrajectory))
+                full = reference_rows(deserialize_checked(data, MultiDOFJointTrajectory))
                 self._fast_refs = _same_rows(rows, full)
                 return full
-        return reference_rows(deserialize_message(data, MultiDOFJointTrajectory))
+        return reference_rows(deserialize_checked(data, MultiDOFJointTrajectory))
 
     def _on_reference(self, data):
         try:
             rows = self._reference_rows(data)
         except ValueError as exc:
+            span = reference_span(data)
+            if span is not None:
+                self._refused_spans.append(span)
             if self.refused_ref.hit():
                 self.get_logger().warning(f'refused reference ({exc}); '
                                           f'{self.refused_ref.count} refused so far')
+            self._answer_pending()
             return
         times = self._ref_times
         for t, r in rows:
@@ -191,9 +222,16 @@ class ControllerNode(Node):
                 else:
                     times.append(t)
             self.refs[t] = r
-        while self.pending_odom and self.pending_odom[0][0] in self.refs:
+        self._answer_pending()
+
+    def _answerable(self, t):
+        """Return True if the state of time t can be answered now (point or hold)."""
+        return t in self.refs or any(a <= t <= b for a, b in self._refused_spans)
+
+    def _answer_pending(self):
+        while self.pending_odom and self._answerable(self.pending_odom[0][0]):
             t, meas = self.pending_odom.popleft()
-            self._control(t, meas)
+            self._step(t, meas)
 
     def _on_odom(self, data):
         """Take a serialized odometry message: check it, answer it (or hold)."""
@@ -201,7 +239,13 @@ class ControllerNode(Node):
             t, fields = cdr_odometry(data)
             o = np.array(fields)
         except ValueError:
-            msg = deserialize_message(data, Odometry)
+            try:
+                msg = deserialize_checked(data, Odometry)
+            except ValueError as exc:
+                if self.refused_odom.hit():
+                    self.get_logger().warning(f'refused odom ({exc}); {self.refused_odom.count}'
+                                              ' refused so far; not answered (no stamp)')
+                return
             t, o = stamp_ns(msg.header.stamp), odom_array(msg)
         why = odom_problem(o)
         if why:
@@ -212,8 +256,8 @@ class ControllerNode(Node):
         else:
             meas = np.empty(12)
             odom_to_state(o, meas)
-            if not self.pending_odom and t in self.refs:
-                self._control(t, meas)
+            if not self.pending_odom and self._answerable(t):
+                self._step(t, meas)
             else:
                 if len(self.pending_odom) == PENDING_MAX and self.refused_odom.hit():
                     self.get_logger().warning(
@@ -237,11 +281,45 @@ class ControllerNode(Node):
         self._cmd.publish(self.pub_cmd, t,
                           rotor_joint_values(w, self.ctrl.params['vehicle.b_drag']))
 
-    def _control(self, t, meas):
-        ref = self.refs[t]
-        times = self._ref_times
-        while times[0] < t:        # forget the reference before t (t itself is kept)
-            del self.refs[times.popleft()]
+    def _step(self, t, meas):
+        """Answer the state of time t with its reference point, or on the hold."""
+        if t in self.refs:
+            self._hold = None
+            spans = self._refused_spans
+            while spans and spans[0][1] < t:
+                spans.popleft()
+            self._control(t, meas)
+        else:
+            self._control(t, meas, self._hold_reference(t, meas))
+
+    def _hold_reference(self, t, meas):
+        """Return the reference row held for a step whose reference was refused."""
+        if self._hold is None:
+            times = self._ref_times
+            i = bisect.bisect_left(times, t) - 1
+            r = np.zeros(N_REF_CTRL)
+            if i >= 0:
+                src = self.refs[times[i]]
+                r[R_P:R_P + 3] = src[R_P:R_P + 3]
+                r[R_PSI] = src[R_PSI]
+                self._hold_what = f'the last valid reference point (t = {times[i] * 1e-9:.3f} s)'
+            else:
+                r[R_P:R_P + 3] = meas[0:3]
+                r[R_PSI] = meas[8]
+                self._hold_what = 'the current position (no valid reference point yet)'
+            self._hold = r
+        if self.held_ref.hit():
+            self.get_logger().warning(
+                f'no valid reference for t = {t * 1e-9:.3f} s (refused): holding '
+                f'{self._hold_what}; {self.held_ref.count} steps held so far')
+        return self._hold
+
+    def _control(self, t, meas, ref=None):
+        if ref is None:
+            ref = self.refs[t]
+            times = self._ref_times
+            while times[0] < t:        # forget the reference before t (t itself is kept)
+                del self.refs[times.popleft()]
         out = self.ctrl.update(t * 1e-9, meas, ref)
         w = out.rotor_speeds
         speeds = w.tolist()
@@ -280,7 +358,8 @@ def main(args=None):
                 node.flush()
             node.get_logger().info(
                 f'stopped after {node.steps} steps; refused odom {node.refused_odom.count}, '
-                f'refused reference {node.refused_ref.count}, held commands {node.fallbacks}')
+                f'refused reference {node.refused_ref.count}, steps on a held reference '
+                f'{node.held_ref.count}, held commands {node.fallbacks}')
             node.destroy_node()
         rclpy.try_shutdown()
     return code

@@ -159,8 +159,11 @@ def allocate_scalar(k, b, arm, omega_max, mode, u1, u2, u3, u4):
         sat = True
         if alpha < 0.0:
             alpha = 0.0
-    return (np.sqrt(max(base0 - alpha * y, 0.0)), np.sqrt(max(base1 + alpha * y, 0.0)),
-            np.sqrt(max(base2 - alpha * y, 0.0)), np.sqrt(max(base3 + alpha * y, 0.0)), sat)
+    # rounding can leave a sum one ulp outside [0, wmax_sq]: the bounds are exact
+    return (np.sqrt(min(max(base0 - alpha * y, 0.0), wmax_sq)),
+            np.sqrt(min(max(base1 + alpha * y, 0.0), wmax_sq)),
+            np.sqrt(min(max(base2 - alpha * y, 0.0), wmax_sq)),
+            np.sqrt(min(max(base3 + alpha * y, 0.0), wmax_sq)), sat)
 
 
 @njit(cache=True, error_model='numpy', inline='always')

@@ -8,6 +8,7 @@ problem in one line (ConfigError), so the executables can print it and exit 2.
 
 import math
 import os
+import re
 import sys
 from dataclasses import dataclass, field
 
@@ -70,7 +71,11 @@ class ParamSpec:
                 raise ValueError(f'expected an integer, got {value!r}')
             value = int(value)
         else:
-            value = float(value)
+            try:
+                value = float(value)
+            except OverflowError:  # an integer beyond the float range (YAML 1000...0)
+                raise ValueError(f'must be finite, got an integer of {len(str(value))} '
+                                 'digits') from None
             if not math.isfinite(value):
                 raise ValueError(f'must be finite, got {value!r}')
         if not self.lo <= value <= self.hi:
@@ -80,7 +85,8 @@ class ParamSpec:
 
 VEHICLE_SPECS = (
     ParamSpec('vehicle.mass', 'float', 'total mass incl. payload', 'kg', 0.05, 100.0),
-    ParamSpec('vehicle.g', 'float', 'gravitational acceleration', 'm/s^2', 0.0, 100.0),
+    # > 0: the x/y laws divide by their thrust floor u1_min_factor m g (control_core)
+    ParamSpec('vehicle.g', 'float', 'gravitational acceleration', 'm/s^2', 0.1, 100.0),
     ParamSpec('vehicle.arm_length', 'float', 'rotor arm length', 'm', 1e-3, 10.0),
     ParamSpec('vehicle.k_thrust', 'float', 'rotor thrust coefficient', 'N s^2', 1e-12, 1.0),
     ParamSpec('vehicle.b_drag', 'float', 'rotor drag-torque coefficient', 'N m s^2', 1e-14,
@@ -146,6 +152,19 @@ def config_path(name):
     return os.path.join(config_dir(), name)
 
 
+class _Loader(yaml.SafeLoader):
+    """
+    yaml.SafeLoader that also reads 1e3 and 3e-6 as floats (YAML 1.2, and what the ROS
+    parameter parser does); PyYAML alone reads them as strings.
+    """
+
+
+_Loader.add_implicit_resolver(
+    'tag:yaml.org,2002:float',
+    re.compile(r'^[-+]?(?:[0-9][0-9_]*(?:\.[0-9_]*)?|\.[0-9_]+)[eE][-+]?[0-9]+$'),
+    list('-+0123456789.'))
+
+
 def load_yaml(path):
     """
     Read a YAML file into Python data.
@@ -154,7 +173,7 @@ def load_yaml(path):
     """
     try:
         with open(path, encoding='utf-8') as f:
-            data = yaml.safe_load(f)
+            data = yaml.load(f, Loader=_Loader)  # noqa: S506  (a SafeLoader)
     except FileNotFoundError:
         raise ConfigError(f'{path}: file not found') from None
     except yaml.YAMLError as exc:
@@ -260,5 +279,6 @@ def defaults(specs, files, node_names):
                              require_all=False))
     missing = [s.name for s in specs if s.name not in vals]
     if missing:
-        raise ConfigError(f'{", ".join(files)}: {missing[0]}: missing required value')
+        raise ConfigError(f'{", ".join(config_path(f) for f in files)}: {missing[0]}: '
+                          'missing required value')
     return vals

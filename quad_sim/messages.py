@@ -22,6 +22,10 @@ from quad_sim.trajectories import N_REF_CTRL, R_A, R_DDPSI, R_DPSI, R_P, R_PSI, 
 
 WORLD_FRAME = 'odom'
 BODY_FRAME = 'base_link'
+# [SI] a field beyond this magnitude is absurd and refused: the controller's arithmetic on it
+# would overflow to inf/NaN and spoil its filter memory for good (1e308 does). Far above any
+# reference trajectory_generator makes (shape parameters within 1e6: amp (2 omega)^2 = 4e18).
+FIELD_LIMIT = 1e20
 
 
 def odom_msg(o, t_ns, msg=None):
@@ -57,7 +61,9 @@ def odom_problem(o):
     """Return None if an Odometry array is usable, else a short reason."""
     if not np.all(np.isfinite(o)):
         return 'non-finite field'
-    n = math.sqrt(float(np.dot(o[O_QUAT:O_QUAT + 4], o[O_QUAT:O_QUAT + 4])))
+    if np.max(np.abs(o)) > FIELD_LIMIT:
+        return f'field beyond {FIELD_LIMIT:g} in magnitude'
+    n = math.hypot(*o[O_QUAT:O_QUAT + 4])   # no overflow for large finite components
     if abs(n - 1.0) > 1e-3:
         return f'orientation quaternion not unit (norm {n:.6g})'
     return None
@@ -101,7 +107,8 @@ def reference_rows(msg):
     """
     Return [(t_ns, ref (12,))] of a MultiDOFJointTrajectory.
 
-    :raises ValueError: a point without transform, velocity or acceleration, or non-finite
+    :raises ValueError: a point without transform, a rotation that is not a unit quaternion,
+        a non-finite field or one beyond FIELD_LIMIT
     """
     t0 = stamp_ns(msg.header.stamp)
     out = []
@@ -123,10 +130,12 @@ def reference_rows(msg):
             a = pt.accelerations[0]
             r[R_A:R_A + 3] = (a.linear.x, a.linear.y, a.linear.z)
             r[R_DDPSI] = a.angular.z
-        qn = math.sqrt(q.x * q.x + q.y * q.y + q.z * q.z + q.w * q.w)
+        qn = math.hypot(q.x, q.y, q.z, q.w)   # no overflow for large finite components
+        if math.isfinite(qn) and abs(qn - 1.0) > 1e-3:
+            raise ValueError(f'reference rotation not a unit quaternion (norm {qn:.6g})')
         if not np.all(np.isfinite(r)) or not math.isfinite(qn):
             raise ValueError('non-finite field in a reference point')
-        if abs(qn - 1.0) > 1e-3:
-            raise ValueError(f'reference rotation not a unit quaternion (norm {qn:.6g})')
+        if np.max(np.abs(r)) > FIELD_LIMIT:
+            raise ValueError(f'reference field beyond {FIELD_LIMIT:g} in magnitude')
         out.append((t0 + stamp_ns(pt.time_from_start), r))
     return out

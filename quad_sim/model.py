@@ -39,6 +39,10 @@ W1 = 12
 N_STATE = 12
 N_EXT = 16
 N_WORK = 6  # rows of the step_work scratch array (N_WORK, N_EXT): k1..k4, stage, command
+# RK4 substep / tau_m above which the motors count as ideal: the lag has settled within the
+# substep, and RK4 on it would be unstable beyond h / tau_m = 2.785 (rotor speeds growing
+# without bound, negative ones first)
+LAG_RK4_LIMIT = 2.5
 STATE_NAMES = ('x', 'y', 'z', 'vx', 'vy', 'vz', 'phi', 'theta', 'psi', 'wx', 'wy', 'wz')
 
 MODEL_FULL = 0
@@ -78,16 +82,22 @@ class VehicleParams:
         """Return the field names in packing order."""
         return tuple(f.name for f in fields(cls))
 
-    def pack(self, model='full'):
+    def pack(self, model='full', substep=None):
         """
         Return the float array the numba kernels take.
 
         :param model: 'full' or 'paper' plant form
+        :param substep: the RK4 substep [s] it will be integrated with (plant.dt /
+            plant.substeps); a motor lag tau_m shorter than substep / LAG_RK4_LIMIT is then
+            packed as 0 (ideal motors): it has settled within the substep, and RK4 on it
+            would be unstable (rotor speeds growing without bound)
         :return: array of shape (N_P,)
         """
         p = np.empty(N_P)
         p[:P_MODEL] = [getattr(self, n) for n in self.names()]
         p[P_MODEL] = PLANT_MODELS[model]
+        if substep is not None and substep > LAG_RK4_LIMIT * p[P_TAUM]:
+            p[P_TAUM] = 0.0
         return p
 
     def hover_speed(self):
@@ -243,7 +253,8 @@ def step(p, s, w_cmd, d, dt, substeps):
     Advance the extended state s (16,) in place by dt with inputs held (zero-order hold).
 
     Classical RK4 with `substeps` equal substeps. With tau_m = 0 the rotor speeds are set to
-    the (clipped) command at once; otherwise they follow the first-order lag inside RK4.
+    the (clipped) command at once; otherwise they follow the first-order lag inside RK4, which
+    is unstable for tau_m below substep / 2.785 (pack(substep=...) turns such a lag off).
 
     :param dt: step [s]
     :param substeps: RK4 substeps per step

@@ -68,8 +68,12 @@ class Scenario:
 
 
 def _num(path, key, val, lo=-math.inf, hi=math.inf):
-    if isinstance(val, bool) or not isinstance(val, (int, float)) or not math.isfinite(val):
-        raise ConfigError(f'{path}: {key}: expected a finite number, got {val!r}')
+    try:
+        finite = math.isfinite(val)
+    except (TypeError, OverflowError):   # not a number, or an integer beyond float
+        finite = False
+    if isinstance(val, bool) or not isinstance(val, (int, float)) or not finite:
+        raise ConfigError(f'{path}: {key}: expected a finite number, got {_short(val)}')
     if not lo <= val <= hi:
         raise ConfigError(f'{path}: {key}: {val!r} is outside [{lo:g}, {hi:g}]')
     return float(val)
@@ -88,7 +92,7 @@ def load_scenarios(path=None):
         if not isinstance(data.get(top), dict):
             raise ConfigError(f'{path}: {top}: missing or not a mapping')
     unknown = sorted(set(data) - {'defaults', 'trajectories', 'scenarios', 'wind_model',
-                                  'suite'})
+                                  'suite'}, key=str)
     if unknown:
         raise ConfigError(f'{path}: {unknown[0]}: unknown key')
     trajs = data['trajectories']
@@ -121,7 +125,7 @@ def _build(path, name, body, trajs, wind_model):
     if 'trajectory' not in body:
         raise ConfigError(f'{path}: {key}.trajectory: missing required value')
     tname = body['trajectory']
-    if tname not in trajs:
+    if not isinstance(tname, str) or tname not in trajs:
         raise ConfigError(f'{path}: {key}.trajectory: unknown trajectory {tname!r}')
     law = body.get('law', 'bsmc')
     if law not in LAWS:
@@ -221,7 +225,7 @@ def load_suite(name, path=None):
                 raise ConfigError(f'{path}: {key}[{i}]: expected a scenario name or '
                                   '{scenario: NAME, params: {...}}')
             sname = ent['scenario']
-            if sname not in scns:
+            if not isinstance(sname, str) or sname not in scns:
                 raise ConfigError(f'{path}: {key}[{i}]: unknown scenario {sname!r}')
             params = ent.get('params') or {}
             if not isinstance(params, dict):
@@ -232,6 +236,12 @@ def load_suite(name, path=None):
             seen.add(label)
             items.append(SuiteItem(group, scns[sname], dict(params), label))
     return items
+
+
+def _short(v):
+    """Return repr(v), shortened to one readable piece for an error line."""
+    text = repr(v)
+    return text if len(text) <= 40 else f'{text[:30]}... ({len(text)} characters)'
 
 
 def _fmt(v):

@@ -28,6 +28,9 @@ TRAJ_PARAMS = {
 R_P, R_V, R_A, R_PSI, R_DPSI, R_DDPSI, R_J, R_S = 0, 3, 6, 9, 10, 11, 12, 15
 N_REF = 18
 N_REF_CTRL = 12
+# |shape parameter| bound (as trajectory_generator's parameter ranges): keeps the reference and
+# its derivatives up to amp omega^4 finite
+SHAPE_LIMIT = 1e6
 
 
 @njit(cache=True, error_model='numpy', inline='always')
@@ -81,12 +84,13 @@ def trajectory_array(kind, shape):
     """
     Return (kind id, parameter array) from a kind name and a dict of shape parameters.
 
-    :raises ValueError: unknown kind, missing, extra or non-finite parameter
+    :raises ValueError: unknown kind, missing or extra parameter, or one that is not a finite
+        number within +-SHAPE_LIMIT
     """
-    if kind not in TRAJ_KINDS:
+    if not isinstance(kind, str) or kind not in TRAJ_KINDS:
         raise ValueError(f'unknown trajectory kind {kind!r} (one of {", ".join(TRAJ_KINDS)})')
     names = TRAJ_PARAMS[kind]
-    extra = sorted(set(shape) - set(names))
+    extra = sorted(set(shape) - set(names), key=str)
     if extra:
         raise ValueError(f'unknown parameter {extra[0]!r} for trajectory {kind!r}')
     vals = []
@@ -94,7 +98,9 @@ def trajectory_array(kind, shape):
         if n not in shape:
             raise ValueError(f'missing parameter {n!r} for trajectory {kind!r}')
         v = shape[n]
-        if isinstance(v, bool) or not isinstance(v, (int, float)) or not np.isfinite(v):
-            raise ValueError(f'parameter {n!r} of trajectory {kind!r} must be a finite number')
+        if isinstance(v, bool) or not isinstance(v, (int, float)) or not (
+                -SHAPE_LIMIT <= v <= SHAPE_LIMIT):
+            raise ValueError(f'parameter {n!r} of trajectory {kind!r} must be a finite number '
+                             f'in [{-SHAPE_LIMIT:g}, {SHAPE_LIMIT:g}]')
         vals.append(float(v))
     return TRAJ_KINDS[kind], np.array(vals)

@@ -288,6 +288,14 @@ def load_run(bag, progress=None, decode_progress=None):
                          'rotor_speeds (and ground_truth, if recorded) together')
     n = len(keys)
     dt_ns = keys[1] - keys[0] if n > 1 else 1_000_000
+    warning = reader.warning
+    unanswered = len(odom) - n
+    if unanswered:
+        # e.g. a controller killed mid-flight: the plant's last states got no answer
+        late = sum(1 for k in odom if k > keys[-1])
+        note = (f'{unanswered} odometry steps without the controller topics of the same stamp '
+                f'are not analysed ({late} after t = {keys[-1] * 1e-9:.3f} s)')
+        warning = f'{warning}; {note}' if warning else note
     out = np.array([state.get(k, np.full(cc.N_OUT, np.nan)) for k in keys])
     sat = np.nan_to_num(out[:, cc.O_SAT], nan=0.0) if len(out) else np.zeros(n)
     vehicle, vehicle_source = _vehicle_of(bag_dir)
@@ -299,7 +307,7 @@ def load_run(bag, progress=None, decode_progress=None):
         att_ref=np.array([att[k] for k in keys]),
         rotor_speeds=np.array([speeds[k] for k in keys]),
         saturated=sat, out=out, dt=dt_ns * 1e-9,
-        vehicle=vehicle, info=_info_of(bag_dir), warning=reader.warning,
+        vehicle=vehicle, info=_info_of(bag_dir), warning=warning,
         param_events=events, vehicle_source=vehicle_source,
         truth=np.array([steps.truth[k] for k in keys]) if steps.truth else None)
 

@@ -550,6 +550,7 @@ class BagWriter:
         self._chunk_bytes = 0
         self._start_ns = None
         self._end_ns = None
+        self._flushed_end_ns = None
         self._size = 0
         _prepare_bag_dir(bag_dir)
         try:
@@ -582,6 +583,19 @@ class BagWriter:
     def closed(self) -> bool:
         """Return True once the writer is closed."""
         return self._closed
+
+    @property
+    def failed(self):
+        """Return the OSError of a failed disk write (the file is then unfinished), or None."""
+        return self._broken
+
+    @property
+    def flushed_end_ns(self):
+        """Return the largest log time [ns] of the messages in complete chunks on disk, or None.
+
+        After a failed write this is what a reader recovers up to.
+        """
+        return self._flushed_end_ns
 
     # ---------------------------------------------------------------- topics
     def add_topic(self, name: str, msg_type: str, qos_profiles_yaml: str = '', *,
@@ -765,6 +779,7 @@ class BagWriter:
             self._fail(exc)
         self._chunk_t0 = None
         self._chunk_bytes = 0
+        self._flushed_end_ns = self._end_ns
 
     def _file_info(self):
         count = sum(self.counts.values())

@@ -2,13 +2,21 @@
 quad_bringup: start plant_sim, bsmc_controller, trajectory_generator and bag_recorder as four
 processes, fly a scenario, stop them all, print the metrics read back from the bag.
 
-Everything is checked before anything starts (bad input: one line, exit 2). If a process dies,
-quad_bringup names it, stops the others and exits 1; no process is left behind.
+Everything is checked before anything starts (bad input: one line, exit 2), the bag folder too:
+it must be writable and its file system must have room for the expected bag
+(config/recording.yaml). If a process dies, exits or stops before the run is over (a killed
+controller, a recorder stopped by a signal or by a failed disk write), quad_bringup names it,
+stops the others and exits 1; a bag whose recorder did not close it is recovered up to its
+last complete chunk. No process is left behind.
+
+Exit codes: 0 done, 1 a node failed (named on stderr), 2 bad input or an unusable bag folder,
+4 the vehicle diverged, 128 + N when stopped by signal N (130 SIGINT, 143 SIGTERM; every node
+is stopped and the bag is closed).
 """
 
-import argparse
 import datetime
 import json
+import math
 import os
 import signal
 import subprocess
@@ -19,7 +27,9 @@ import time
 
 import yaml
 
-from quad_sim.config import ConfigError, defaults, nest, PLANT_SPECS, validate, VEHICLE_SPECS
+from quad_sim.cli import EXIT_FAIL, EXIT_OK, EXIT_USAGE, signal_name, UsageError, UsageParser
+from quad_sim.config import (config_path, ConfigError, defaults, load_yaml, nest, ParamSpec,
+                             PLANT_SPECS, validate, VEHICLE_SPECS)
 
 NODES = ('bag_recorder', 'bsmc_controller', 'trajectory_generator', 'plant_sim')
 MODULES = {
@@ -29,11 +39,28 @@ MODULES = {
     'bag_recorder': 'quad_sim.recorder_node',
 }
 EXIT_MEANING = {2: 'bad parameters', 3: 'a peer went silent', 4: 'the vehicle diverged'}
+EXIT_DIVERGED = 4
+EXIT_SIGNAL_BASE = 128  # stopped by signal N: exit 128 + N (the shell's convention)
+POLL_PERIOD = 0.05      # [s] wall time between checks of the processes
+RECORDER_START_TIMEOUT = 30.0  # [s] wall time for bag_recorder to open its bag
+# [s] wall time a node gets to stop after SIGINT before it is killed: a node waits up to 5 s
+# (ros_common.flush_publishers) for acknowledgements, which a killed subscriber never sends
+STOP_TIMEOUT = 15.0
+RECORDER_STOPPING = 'bag_recorder: stopping'  # what bag_recorder prints when it gets a signal
+RECORDING_CONFIG = 'recording.yaml'
+SHM_DIR = '/dev/shm'          # where Fast DDS keeps its shared-memory segments and ports
+SHM_NOTE_PERIOD = 1.0         # [s] wall time between looks at the files each node uses
+RECORDING_SPECS = (
+    ParamSpec('bag.bytes_per_sim_second', 'float', 'bag size per simulated second', 'B/s',
+              1.0, 1e15),
+    ParamSpec('bag.size_margin', 'float', 'factor on the estimated bag size', '-', 1.0, 1e6),
+    ParamSpec('bag.min_free', 'float', 'free space needed besides the bag', 'B', 0.0, 1e18),
+)
 
 
 def parse_args(argv):
     """Parse the command line."""
-    ap = argparse.ArgumentParser(
+    ap = UsageParser(
         prog='quad_bringup',
         description='Fly a scenario through the four-node ROS 2 graph, record it, print metrics.')
     ap.add_argument('--scenario', default='circle', help='scenario name (config/scenarios.yaml)')
@@ -124,6 +151,147 @@ def build_run(args):
                  'trajectory_generator': traj}
 
 
+def recording_figures():
+    """Return the figures of config/recording.yaml (bag size per simulated second [B/s], ...).
+
+    :raises ConfigError: the file is missing or a value is wrong (one line naming it)
+    """
+    from quad_sim.config import flatten
+    path = config_path(RECORDING_CONFIG)
+    return validate(RECORDING_SPECS, flatten(load_yaml(path)), path)
+
+
+def bag_bytes_needed(duration, figures=None):
+    """
+    Return the free space [B] a run of duration [s] simulated needs on the bag's file system:
+    bytes_per_sim_second x duration x size_margin + min_free (config/recording.yaml).
+    """
+    f = figures or recording_figures()
+    return (f['bag.bytes_per_sim_second'] * duration * f['bag.size_margin']
+            + f['bag.min_free'])
+
+
+def _mb(n):
+    return f'{n / 1e6:.1f} MB'
+
+
+def check_bag_folder(folder, duration, statvfs=os.statvfs):
+    """
+    Check, before anything starts, that a bag of duration [s] can be written in folder: create
+    it (and its parents), create and remove a file in it, and compare the free space with
+    bag_bytes_needed().
+
+    :param statvfs: os.statvfs (tests pass a fake)
+    :raises UsageError: one line naming the folder and the problem
+    :raises ConfigError: config/recording.yaml is wrong
+    """
+    try:
+        os.makedirs(folder, exist_ok=True)
+    except OSError as exc:
+        raise UsageError(f'{folder}: cannot create the bag folder: '
+                         f'{exc.strerror or exc}') from None
+    try:
+        fd, probe = tempfile.mkstemp(prefix='.quad_bringup_probe_', dir=folder)
+        os.close(fd)
+        os.remove(probe)
+    except OSError as exc:
+        raise UsageError(f'{folder}: the bag folder is not writable: '
+                         f'{exc.strerror or exc}') from None
+    figures = recording_figures()
+    need = bag_bytes_needed(duration, figures)
+    try:
+        st = statvfs(folder)
+    except OSError as exc:
+        raise UsageError(f'{folder}: cannot read the free space: {exc.strerror}') from None
+    free = st.f_bavail * st.f_frsize
+    if free < need:
+        raise UsageError(
+            f'{folder}: not enough free space for the bag: {_mb(free)} free, {_mb(need)} '
+            f'needed ({duration:g} s x {figures["bag.bytes_per_sim_second"] / 1e3:g} kB per '
+            f'simulated second x {figures["bag.size_margin"]:g} + {_mb(figures["bag.min_free"])}'
+            f', {config_path(RECORDING_CONFIG)})')
+
+
+def shm_of(pid):
+    """
+    Return the names of the Fast DDS shared-memory files under SHM_DIR a process uses: the
+    segments and ports it maps, those whose lock file <name>_el it holds open (it owns them),
+    with the lock files and the ports' semaphores.
+
+    A process killed by a signal removes none of them, and the ports of the others it had
+    open are not removed by their owners either; bringup does (remove_orphan_shm).
+    """
+    out = set()
+    prefix = SHM_DIR + '/'
+    try:
+        with open(f'/proc/{pid}/maps', encoding='utf-8', errors='replace') as f:
+            for line in f:
+                i = line.find(prefix + 'fastrtps_')
+                if i >= 0:
+                    out.add(line[i + len(prefix):].split()[0])
+        fds = os.listdir(f'/proc/{pid}/fd')
+    except OSError:
+        return out
+    for fd in fds:
+        try:
+            folder, name = os.path.split(os.readlink(f'/proc/{pid}/fd/{fd}'))
+        except OSError:
+            continue
+        if folder == SHM_DIR and name.startswith('fastrtps_') and name.endswith('_el'):
+            out.add(name[:-len('_el')])
+    return _with_companions(out)
+
+
+def _with_companions(names):
+    """Return names with the lock file of each segment or port and the semaphore of each port
+    (a port's semaphore is not kept mapped; it is in use while its port is)."""
+    out = set(names)
+    for n in names:
+        if n.startswith('fastrtps_') and not n.endswith('_el'):
+            out.add(n + '_el')
+            if n.startswith('fastrtps_port'):
+                out.add(f'sem.{n}_mutex')
+    return out
+
+
+def shm_in_use():
+    """Return the names of the files under SHM_DIR that a live process maps or holds open,
+    with their companions (_with_companions)."""
+    used = set()
+    prefix = SHM_DIR + '/'
+    for pid in os.listdir('/proc'):
+        if not pid.isdigit():
+            continue
+        try:
+            with open(f'/proc/{pid}/maps', encoding='utf-8', errors='replace') as f:
+                for line in f:
+                    i = line.find(prefix)
+                    if i >= 0:
+                        used.add(line[i + len(prefix):].split()[0])
+            for fd in os.listdir(f'/proc/{pid}/fd'):
+                target = os.readlink(f'/proc/{pid}/fd/{fd}')
+                if target.startswith(prefix):
+                    used.add(target[len(prefix):])
+        except OSError:
+            continue
+    return _with_companions(used)
+
+
+def remove_orphan_shm(names):
+    """Remove those of the SHM_DIR files names that no live process uses; return them."""
+    if not names or not os.path.isdir('/proc'):
+        return []
+    used = shm_in_use()
+    removed = []
+    for name in sorted(set(names) - used):
+        try:
+            os.remove(os.path.join(SHM_DIR, name))
+            removed.append(name)
+        except OSError:
+            pass
+    return removed
+
+
 def write_params(path, node_params, bag_path):
     """Write one ROS parameter YAML holding every node's parameters (use_sim_time on)."""
     doc = {}
@@ -147,6 +315,10 @@ class Graph:
         self.procs = {}
         self.logs = {n: [] for n in NODES}
         self.peak_rss_kib = {}
+        self.recorder_stopping = None  # the line bag_recorder printed when it got a signal
+        self.shm = {n: set() for n in NODES}  # Fast DDS files each node uses (shm_of)
+        self._shm_noted = -math.inf
+        self._echo = threading.Lock()
 
     def start(self, name):
         """Start one node process."""
@@ -164,8 +336,12 @@ class Graph:
         for line in p.stdout:
             line = line.rstrip('\n')
             self.logs[name].append(line)
+            if name == 'bag_recorder' and line.startswith(RECORDER_STOPPING):
+                self.recorder_stopping = line
             if not self.quiet:
-                print(f'[{name}] {line}', file=sys.stderr, flush=True)
+                with self._echo:  # one write per line: the nodes' lines never interleave
+                    sys.stderr.write(f'[{name}] {line}\n')
+                    sys.stderr.flush()
 
     def poll(self, name):
         """Return the exit code of a node (None while it runs), keeping its peak memory."""
@@ -177,10 +353,11 @@ class Graph:
                 self.peak_rss_kib[name] = ru.ru_maxrss
         return p.returncode
 
-    def wait_line(self, name, text, timeout):
-        """Wait until a node printed a line containing text; False if it died or timed out."""
+    def wait_line(self, name, text, timeout, abort=lambda: False):
+        """Wait until a node printed a line containing text; False if it died, timed out or
+        abort() became true."""
         end = time.monotonic() + timeout
-        while time.monotonic() < end:
+        while time.monotonic() < end and not abort():
             if any(text in ln for ln in self.logs[name]):
                 return True
             if self.poll(name) is not None:
@@ -188,15 +365,57 @@ class Graph:
             time.sleep(0.02)
         return False
 
-    def failed(self):
-        """Return (name, code) of a process that exited non-zero, or None."""
+    def note_shm(self):
+        """Every SHM_NOTE_PERIOD, add the shared-memory files each running node uses."""
+        now = time.monotonic()
+        if now - self._shm_noted < SHM_NOTE_PERIOD:
+            return
+        self._shm_noted = now
+        for n, p in self.procs.items():
+            if p.returncode is None:
+                self.shm[n] |= shm_of(p.pid)
+
+    def remove_shm_of_killed(self):
+        """Remove the shared-memory files the nodes killed by a signal used, that no live
+        process uses any more (after stop_all); return their names."""
+        names = set()
+        for n, p in self.procs.items():
+            if p.returncode is not None and p.returncode < 0:
+                names |= self.shm[n]
+        return remove_orphan_shm(names)
+
+    def ended_early(self):
+        """
+        Return (name, exit code or None) of a node other than plant_sim that exited (with any
+        code: they all run until stopped) or, for bag_recorder, announced it is stopping;
+        None while they all run.
+        """
         for n in self.procs:
+            if n == 'plant_sim':
+                continue
             rc = self.poll(n)
-            if rc is not None and rc != 0:
+            if rc is not None:
                 return n, rc
+        if self.recorder_stopping is not None:
+            return 'bag_recorder', None
         return None
 
-    def stop(self, names, timeout=15.0):
+    def describe_exit(self, name, rc):
+        """Return what happened to a node, for the one line quad_bringup prints."""
+        if rc is None:  # bag_recorder printed 'bag_recorder: stopping on SIGTERM: ...'
+            how = self.recorder_stopping[len(RECORDER_STOPPING):].split(':', 1)[0].strip()
+            return ' '.join(w for w in (name, 'stopped', how, 'before the end of the run') if w)
+        if rc < 0:
+            return f'{name} was killed by {signal_name(-rc)}'
+        if rc == 0:
+            return f'{name} exited (code 0) before the end of the run'
+        tail = self.last_lines(name, 1)
+        if tail.startswith(f'{name}: '):
+            tail = tail[len(name) + 2:]
+        return (f'{name} exited with code {rc} ({EXIT_MEANING.get(rc, "error")})'
+                + (f': {tail}' if tail else ''))
+
+    def stop(self, names, timeout=STOP_TIMEOUT):
         """SIGINT the named processes, wait, SIGKILL what is still there."""
         names = [n for n in names if n in self.procs]
         for n in names:
@@ -239,39 +458,52 @@ def node_env(domain_id=None):
 
 def run_graph(args, scn, node_params, bag_path):
     """
-    Run the graph; return (exit code, message).
+    Run the graph; return (exit code, message, run info).
 
     The bag directory holds run_params.yaml (every node's parameters) and run_info.yaml.
+    Nothing starts if the bag folder is unusable (exit 2).
     """
+    info = {'scenario': scn.name, 'law': node_params['bsmc_controller']['law'],
+            'mass': scn.mass, 'wind_scale': scn.wind_scale, 'duration': scn.duration,
+            'diverged': False}
     parent = os.path.dirname(os.path.abspath(bag_path))
-    os.makedirs(parent, exist_ok=True)
     params_path = os.path.join(parent, f'.{os.path.basename(bag_path)}.params.yaml')
-    write_params(params_path, node_params, bag_path)
+    try:
+        check_bag_folder(parent, scn.duration)
+        write_params(params_path, node_params, bag_path)
+    except (UsageError, ConfigError) as exc:
+        return EXIT_USAGE, str(exc), info
+    except OSError as exc:
+        return EXIT_USAGE, f'{params_path}: cannot write: {exc.strerror or exc}', info
     graph = Graph(params_path, node_env(args.domain_id), args.quiet)
     stopping = {'sig': None}
 
     def on_signal(signum, frame):
         stopping['sig'] = signum
     old = {s: signal.signal(s, on_signal) for s in (signal.SIGINT, signal.SIGTERM)}
-    code, message = 0, ''
-    info = {'scenario': scn.name, 'law': node_params['bsmc_controller']['law'],
-            'mass': scn.mass, 'wind_scale': scn.wind_scale, 'duration': scn.duration,
-            'diverged': False}
+    code, message = EXIT_OK, ''
     try:
         graph.start('bag_recorder')
-        if not graph.wait_line('bag_recorder', 'recording to', 30.0):
-            graph.stop(['bag_recorder'], timeout=5.0)
-            return 2, f'bag_recorder failed: {graph.last_lines("bag_recorder")}', info
-        for n in ('bsmc_controller', 'trajectory_generator', 'plant_sim'):
-            graph.start(n)
+        opened = graph.wait_line('bag_recorder', 'recording to', RECORDER_START_TIMEOUT,
+                                 abort=lambda: stopping['sig'] is not None)
+        if not opened and stopping['sig'] is None:
+            rc = graph.poll('bag_recorder')
+            why = graph.last_lines('bag_recorder') or (
+                f'no bag after {RECORDER_START_TIMEOUT:g} s' if rc is None else f'exit {rc}')
+            return (EXIT_USAGE if rc == EXIT_USAGE else EXIT_FAIL,
+                    f'bag_recorder failed: {why}', info)
+        if stopping['sig'] is None:
+            for n in ('bsmc_controller', 'trajectory_generator', 'plant_sim'):
+                graph.start(n)
         while True:
             if stopping['sig'] is not None:
-                code, message = 130, 'interrupted: stopping every node, the bag is kept'
+                code = EXIT_SIGNAL_BASE + stopping['sig']
+                message = (f'interrupted by {signal_name(stopping["sig"])}: stopped every '
+                           'node, the bag is kept')
                 break
             rc = graph.poll('plant_sim')
-            bad = graph.failed()
             if rc is not None:
-                if rc == 4:
+                if rc == EXIT_DIVERGED:
                     info['diverged'] = True
                     line = [ln for ln in graph.logs['plant_sim'] if 'diverged at' in ln]
                     message = line[-1].split('plant_sim: ')[-1] if line else 'diverged'
@@ -279,32 +511,63 @@ def run_graph(args, scn, node_params, bag_path):
                         info['diverged_at'] = float(message.split('t = ')[1].split(' ')[0])
                     except (IndexError, ValueError):
                         pass
-                    code = 4
+                    code = EXIT_DIVERGED
                 elif rc != 0:
-                    code = 1
-                    message = (f'plant_sim exited with code {rc} '
-                               f'({EXIT_MEANING.get(rc, "error")}): '
-                               f'{graph.last_lines("plant_sim", 1)}')
+                    code = EXIT_FAIL
+                    message = f'{graph.describe_exit("plant_sim", rc)}; stopped every node'
                 break
-            if bad is not None:
-                name, brc = bad
-                code = 1
-                message = (f'{name} exited with code {brc} ({EXIT_MEANING.get(brc, "error")}):'
-                           f' {graph.last_lines(name, 2)}')
+            early = graph.ended_early()
+            if early is not None:
+                name, rc = early
+                code = EXIT_FAIL
+                what = graph.describe_exit(name, rc)
+                if name == 'bag_recorder':
+                    message = (f'{what}: the run is no longer recorded; stopped every node')
+                else:
+                    message = f'{what}; stopped every node'
                 break
-            time.sleep(0.05)
+            graph.note_shm()
+            time.sleep(POLL_PERIOD)
     finally:
         graph.stop_all()
+        removed = graph.remove_shm_of_killed()
+        if removed:
+            info['shm_files_removed'] = removed
         info['peak_rss_mib'] = {n: round(v / 1024.0, 1) for n, v in graph.peak_rss_kib.items()}
         for s, h in old.items():
             signal.signal(s, h)
         if os.path.isdir(bag_path):
+            rec_rc = graph.procs['bag_recorder'].returncode if graph.procs else None
+            if rec_rc not in (None, 0):
+                info['recovered'] = recover_note(bag_path)
             os.replace(params_path, os.path.join(bag_path, 'run_params.yaml'))
             with open(os.path.join(bag_path, 'run_info.yaml'), 'w', encoding='utf-8') as f:
                 yaml.safe_dump(info, f, sort_keys=False)
         elif os.path.exists(params_path):
             os.remove(params_path)
+    if info.get('recovered'):
+        message = f'{message}\nquad_bringup: {info["recovered"]}' if message else \
+            info['recovered']
     return code, message, info
+
+
+def recover_note(bag_path):
+    """
+    Rewrite a bag its recorder did not close (killed, or a failed disk write) into a complete
+    one (quad_sim.bag.recover_bag); return the one line saying what was kept.
+    """
+    from quad_sim.bag import BagError, recover_bag
+    try:
+        rep = recover_bag(bag_path)
+    except BagError as exc:
+        return f'the bag was not closed and cannot be recovered here: {exc}'
+    if not rep.damaged:
+        return f'the bag was complete: {rep.messages} messages'
+    dropped = (f', {rep.lost_bytes} bytes of an unfinished chunk dropped' if rep.lost_bytes
+               else '')
+    return (f'the bag was not closed: recovered {rep.messages} messages up to '
+            f't = {rep.end_ns * 1e-9:.3f} s (log time){dropped}; later messages were lost '
+            'with the recorder')
 
 
 def print_metrics(m, as_json):
@@ -331,30 +594,31 @@ def main(argv=None):
         scn, node_params = build_run(args)
     except ConfigError as exc:
         print(f'quad_bringup: {exc}', file=sys.stderr)
-        return 2
+        return EXIT_USAGE
     stamp = datetime.datetime.now().strftime('%Y%m%d_%H%M%S')
     name = args.bag_name or f'{scn.name}_{node_params["bsmc_controller"]["law"]}_{stamp}'
     bag_path = os.path.abspath(os.path.join(args.bag_dir, name))
     if os.path.exists(bag_path):
         print(f'quad_bringup: {bag_path}: bag already exists', file=sys.stderr)
-        return 2
+        return EXIT_USAGE
     if args.domain_id is not None and not 0 <= args.domain_id <= 232:
         print('quad_bringup: --domain-id: must be in 0..232', file=sys.stderr)
-        return 2
+        return EXIT_USAGE
     t0 = time.monotonic()
     code, message, info = run_graph(args, scn, node_params, bag_path)
     wall = time.monotonic() - t0
     if message:
-        print(f'quad_bringup: {message}', file=sys.stderr)
+        print(f'quad_bringup: {message}', file=sys.stderr, flush=True)
     if not os.path.isdir(bag_path):
-        return code or 1
-    print(f'bag: {bag_path}')
+        return code or EXIT_FAIL
+    print(f'bag: {bag_path}', flush=True)
     from quad_bsmc.analysis import bag_metrics
+    from quad_sim.bag import BagError
     try:
         m = bag_metrics(bag_path, step_axes=(0, 1, 2) if scn.kind == 'setpoint' else (2,))
-    except (ValueError, OSError) as exc:
+    except (BagError, ValueError, OSError) as exc:
         print(f'quad_bringup: cannot analyse {bag_path}: {exc}', file=sys.stderr)
-        return code or 1
+        return code or EXIT_FAIL
     m['wall_time_s'] = wall
     print(f'scenario {scn.name}, law {node_params["bsmc_controller"]["law"]}, mass '
           f'{scn.mass:g} kg, wind {scn.wind_scale:g}: {m["duration_s"]:.3f} s simulated in '

@@ -5,6 +5,7 @@ Exit codes: 0 success, 1 other failure, 2 bad usage or bad input (one line, no t
 """
 
 import argparse
+import signal
 
 EXIT_OK, EXIT_FAIL, EXIT_USAGE = 0, 1, 2
 
@@ -45,3 +46,11 @@ def json_text(obj, indent=2):
     """Return obj (see plain()) as strict JSON text."""
     import json
     return json.dumps(plain(obj), indent=indent, allow_nan=False)
+
+
+def signal_name(signum):
+    """Return the name of a signal number ('SIGTERM'), or 'signal N' if it has none."""
+    try:
+        return signal.Signals(signum).name
+    except ValueError:
+        return f'signal {signum}'

@@ -4,8 +4,12 @@ plant_sim: the quadrotor plant as a ROS 2 node.
 Lockstep (default): publish odom, /clock and the disturbance of step k (odom first: the
 controller's answer is what the step waits for, the others go out while it computes), wait for
 the rotor_cmd stamped with step k, publish the applied rotor speeds and integrate to step k+1.
-Real-time mode: paced by the wall clock, the latest command is held (failsafe below when
-commands stop).
+Real-time mode: paced by the wall clock, the latest command is applied while it is fresh
+(received at most failsafe_stale ago; whatever state it answers: a controller that falls
+behind flies on late answers). Failsafe when commands stop (or before the first one): hover
+thrust on every rotor (m g, no torque) until failsafe_grace after the last command (after the
+start if none came), then sqrt(failsafe_thrust) x the hover speed on every rotor (a descent at
+failsafe_thrust m g); each phase is logged once and shows in rotor_speeds.
 
 Publishes odom (nav_msgs/Odometry), rotor_speeds (sensor_msgs/JointState, applied [rad/s]),
 disturbance (geometry_msgs/AccelStamped: linear [m/s^2; world], angular [rad/s^2]) and
@@ -30,7 +34,6 @@ import rclpy
 from geometry_msgs.msg import AccelStamped
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
-from rclpy.serialization import deserialize_message
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 
@@ -42,8 +45,8 @@ from quad_sim.disturbances import wind_array, wind_eval
 from quad_sim.frames import N_ODOM, state_to_odom
 from quad_sim.messages import odom_msg
 from quad_sim.ros_common import (cdr_joint_velocity, CdrTemplate, current_values, DATA_QOS,
-                                 declare_specs, flush_publishers, init_ros, make_executor,
-                                 MATCH_TIMEOUT, ODOM_FIELDS, rotor_joint_template,
+                                 declare_specs, deserialize_checked, flush_publishers, init_ros,
+                                 make_executor, MATCH_TIMEOUT, ODOM_FIELDS, rotor_joint_template,
                                  rotor_joint_values, SimTime, stamp_ns, Stopped, Throttle)
 
 NODE_NAME = 'plant_sim'
@@ -54,8 +57,10 @@ RUN_SPECS = (
               0.01, 100.0),
     ParamSpec('command_timeout', 'float', 'lockstep: wall time to wait for a command', 's',
               0.01, 3600.0),
-    ParamSpec('failsafe_grace', 'float', 'real-time: hold the last command this long', 's',
-              0.0, 60.0),
+    ParamSpec('failsafe_stale', 'float', 'real-time: a rotor_cmd older than this is not applied',
+              's', 0.0, 60.0),
+    ParamSpec('failsafe_grace', 'float', 'real-time: hover thrust until this long after the '
+              'last rotor_cmd, then descend', 's', 0.0, 60.0),
     ParamSpec('failsafe_thrust', 'float', 'real-time: thrust after the grace, x m g', '-',
               0.0, 1.0),
     ParamSpec('wait_subscribers', 'int', 'odom subscribers to wait for before step 0', '-',
@@ -87,7 +92,8 @@ RUN_SPECS = (
 SENSOR_PARAMS = ('odom_noise.pos_std', 'odom_noise.att_std', 'odom_noise.vel_std',
                  'odom_noise.rate_std', 'odom_noise.seed', 'odom_delay')
 RUN_DEFAULTS = {'duration': 0.0, 'lockstep': True, 'realtime_factor': 1.0,
-                'command_timeout': 5.0, 'failsafe_grace': 0.5, 'failsafe_thrust': 0.9,
+                'command_timeout': 5.0, 'failsafe_stale': 0.05, 'failsafe_grace': 0.5,
+                'failsafe_thrust': 0.9,
                 'wait_subscribers': 1, 'odom_noise.pos_std': 0.0, 'odom_noise.att_std': 0.0,
                 'odom_noise.vel_std': 0.0, 'odom_noise.rate_std': 0.0, 'odom_noise.seed': 1,
                 'odom_delay': 0.0}
@@ -126,7 +132,11 @@ class PlantNode(Node):
         self.vals = vals
         vp = qm.VehicleParams(**{s.name.split('.', 1)[1]: vals[s.name] for s in VEHICLE_SPECS})
         self.vehicle = vp
-        self.p = vp.pack(vals['plant.model'])
+        self.p = vp.pack(vals['plant.model'], vals['plant.dt'] / vals['plant.substeps'])
+        if vp.tau_m > 0.0 and self.p[qm.P_TAUM] == 0.0:
+            self.get_logger().warning(
+                f'vehicle.tau_m = {vp.tau_m:g} s is below the RK4 substep / '
+                f'{qm.LAG_RK4_LIMIT:g}: the motors are simulated as ideal')
         self.model = int(self.p[qm.P_MODEL])
         self.dt_ns = int(round(vals['plant.dt'] * 1e9))
         self.dt = vals['plant.dt']
@@ -180,30 +190,33 @@ class PlantNode(Node):
     def _on_cmd(self, data):
         """Take a serialized rotor_cmd: check it, keep it if it answers the current step."""
         try:
-            t, w = cdr_joint_velocity(data)
-        except ValueError:
-            msg = deserialize_message(data, JointState)
-            t, w = stamp_ns(msg.header.stamp), tuple(msg.velocity)
-        why = None
-        if len(w) != 4:
-            why = f'{len(w)} rotor speeds (need 4)'
-        elif not all(map(math.isfinite, w)):
-            why = 'non-finite rotor speed'
-        elif min(w) < 0.0:
-            why = 'negative rotor speed'
+            try:
+                t, w = cdr_joint_velocity(data)
+            except ValueError:
+                msg = deserialize_checked(data, JointState)   # other layouts; ValueError if bad
+                t, w = stamp_ns(msg.header.stamp), tuple(msg.velocity)
+            why = None
+            if len(w) != 4:
+                why = f'{len(w)} rotor speeds (need 4)'
+            elif not all(map(math.isfinite, w)):
+                why = 'non-finite rotor speed'
+            elif min(w) < 0.0:
+                why = 'negative rotor speed'
+        except ValueError as exc:
+            why = str(exc)
         if why:
             if self.refused.hit():
                 self.get_logger().warning(f'refused rotor_cmd ({why}); {self.refused.count} '
                                           'refused so far')
             return
         w = np.array(w)
-        self._last_cmd = w
-        self._last_cmd_wall = time.monotonic()
         if self.vals['lockstep']:
             if t == self.k * self.dt_ns:
                 self._cmd = w
             else:
                 self.stale += 1
+        self._last_cmd = w
+        self._last_cmd_wall = time.monotonic()
 
     # -- one step ------------------------------------------------------------------------
     def publish_state(self):
@@ -292,20 +305,24 @@ class PlantNode(Node):
             self.apply(self._cmd)
 
     def failsafe_command(self):
-        """Return the real-time failsafe rotor speeds: hold, then a slow descent."""
-        now = time.monotonic()
-        if self._last_cmd is not None and now - self._last_cmd_wall <= self.vals[
-                'failsafe_grace']:
-            return self._last_cmd, False
+        """
+        Return (rotor speeds [rad/s], phase) for real time: phase 0 the latest command (fresh),
+        1 hover thrust on every rotor, 2 the descent (see the module docstring).
+        """
+        age = time.monotonic() - self._last_cmd_wall
+        if self._last_cmd is not None and age <= self.vals['failsafe_stale']:
+            return self._last_cmd, 0
+        if age <= self.vals['failsafe_grace']:
+            return np.full(4, self.vehicle.hover_speed()), 1
         w = math.sqrt(self.vals['failsafe_thrust']) * self.vehicle.hover_speed()
-        return np.full(4, w), True
+        return np.full(4, w), 2
 
     def run_realtime(self, executor):
-        """Run paced by the wall clock, holding the latest command."""
+        """Run paced by the wall clock, applying the latest fresh command (or the failsafe)."""
         period = self.dt / self.vals['realtime_factor']
         start = time.monotonic()
         self._last_cmd_wall = start
-        in_failsafe = False
+        phase = 0
         while self.n_steps is None or self.k < self.n_steps:
             self.publish_state()
             deadline = start + (self.k + 1) * period
@@ -314,13 +331,20 @@ class PlantNode(Node):
                 if left <= 0.0:
                     break
                 executor.spin_once(timeout_sec=left)
-            w, fs = self.failsafe_command()
-            if fs and not in_failsafe:
+            w, now = self.failsafe_command()
+            if now == 1 and phase == 0 and self._last_cmd is not None:
+                self.get_logger().warning(
+                    f'failsafe at t = {self.k * self.dt:.3f} s: no rotor_cmd for '
+                    f'{self.vals["failsafe_stale"]:g} s, holding hover thrust')
+            elif now == 2 and phase != 2:
                 self.get_logger().error(
                     f'failsafe at t = {self.k * self.dt:.3f} s: no rotor_cmd for '
                     f'{self.vals["failsafe_grace"]:g} s, descending at '
                     f'{self.vals["failsafe_thrust"]:g} m g')
-            in_failsafe = fs
+            elif now == 0 and phase == 2:
+                self.get_logger().info(f'failsafe over at t = {self.k * self.dt:.3f} s: '
+                                       'rotor_cmd again')
+            phase = now
             self.apply(w)
 
     def flush(self, timeout=5.0):

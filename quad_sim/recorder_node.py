@@ -4,8 +4,15 @@ bag_recorder: records the package's topics to a rosbag2 bag directory (MCAP stor
 Subscriptions take the serialized CDR bytes (no deserialisation on the hot path) and write
 them with log time = the message's simulation stamp [ns] (header.stamp, Clock.clock,
 controller_state's stamp_s field). Chunks are flushed at least every simulated second, so a
-killed recorder loses at most about one second; SIGINT/SIGTERM drain what DDS still holds and
-close the bag properly (summary, metadata.yaml).
+killed recorder loses at most about one second; SIGINT/SIGTERM print "bag_recorder: stopping
+on SIGTERM ..." at once (quad_bringup stops the run when it reads it), drain what DDS still
+holds (until nothing arrives for drain_time, at most drain_max) and close the bag properly
+(summary, metadata.yaml).
+
+Exit codes: 0 stopped and the bag closed, 1 a disk write failed during the run (one line
+naming the file and the cause; the bag is left unfinished and is recovered up to the last
+complete chunk by quad_analyze / quad_sim.bag.recover_bag), 2 bad parameters or a bag that
+cannot be created at start.
 """
 
 import struct
@@ -20,6 +27,7 @@ from rclpy.serialization import deserialize_message
 from std_msgs.msg import Float64MultiArray
 
 from quad_sim.bag import BagError, BagWriter
+from quad_sim.cli import signal_name
 from quad_sim.config import ConfigError, ParamSpec, validate
 from quad_sim.ros_common import (cdr_float64_array_first, current_values, DATA_QOS,
                                  declare_specs, init_ros, LATCHED_QOS, make_executor, SimTime,
@@ -47,6 +55,8 @@ REC_SPECS = (
     ParamSpec('compression', 'str', 'MCAP chunk compression', choices=('zstd', 'lz4', 'none')),
     ParamSpec('drain_time', 'float', 'on stop, wait this long for late messages', 's', 0.0,
               60.0),
+    ParamSpec('drain_max', 'float', 'on stop, take late messages for at most this long', 's',
+              0.0, 3600.0),
 )
 _STAMP = struct.Struct('<iI')
 BATCH_PERIOD = 0.01  # [s] wall time between bursts of taking messages (they queue in DDS)
@@ -82,16 +92,19 @@ class RecorderNode(Node):
         """Open the bag (fails early with a clear reason) and subscribe."""
         super().__init__(NODE_NAME, **kwargs)
         declare_specs(self, REC_SPECS, {'bag_path': '', 'compression': 'zstd',
-                                        'drain_time': 0.5},
+                                        'drain_time': 0.5, 'drain_max': 10.0},
                       read_only=[s.name for s in REC_SPECS])
         v = validate(REC_SPECS, current_values(self, REC_SPECS), 'parameters')
         if not v['bag_path']:
             raise ConfigError('parameters: bag_path: missing required value')
         self.drain_time = v['drain_time']
+        self.drain_max = v['drain_max']
         self.writer = BagWriter(v['bag_path'], compression=v['compression'])
         self.bag_path = v['bag_path']
         self.last_ns = 0
         self.received = 0
+        self.write_error = None  # BagError of a failed disk write; the recorder then stops
+        self.stop = None         # StopFlag, set by main()
         self.last_rx_wall = time.monotonic()
         self.subs = []
         for name, mtype, qos in TOPICS:
@@ -113,26 +126,47 @@ class RecorderNode(Node):
 
     def _make_cb(self, cid, stamp_of, is_clock):
         def cb(data):
+            if self.write_error is not None:
+                return
             try:
                 t = stamp_of(data)
             except (struct.error, IndexError):
                 t = self.last_ns
             else:
-                if is_clock:
+                if t < 0:  # a negative stamp: keep the message at the latest log time
+                    t = self.last_ns
+                elif is_clock:
                     self.sim_time.set(t)
             if t > self.last_ns:
                 self.last_ns = t
-            self.writer.write(cid, t, data)
+            try:
+                self.writer.write(cid, t, data)
+            except BagError as exc:
+                if self.writer.failed is None:
+                    raise
+                self.write_error = exc
+                if self.stop is not None:
+                    self.stop.is_set = True  # ends spin_batched: nothing more can be written
+                return
             self.received += 1
             self.last_rx_wall = time.monotonic()
         return cb
 
     def drain(self, executor):
-        """Take what DDS still holds until nothing arrives for drain_time."""
-        end = time.monotonic() + 30.0
+        """Take what DDS still holds until nothing arrives for drain_time [s], at most
+        drain_max [s] (producers that go on publishing would keep it draining forever)."""
+        end = time.monotonic() + self.drain_max
         while (time.monotonic() - self.last_rx_wall < self.drain_time
-               and time.monotonic() < end):
+               and time.monotonic() < end and self.write_error is None):
             executor.spin_once(timeout_sec=0.05)
+
+    def write_failure(self):
+        """Return the one line reporting a failed disk write and what the bag still holds."""
+        upto = self.writer.flushed_end_ns
+        held = (f'the bag holds the messages up to t = {upto * 1e-9:.3f} s'
+                if upto is not None else 'the bag holds no complete chunk')
+        return (f'bag_recorder: disk write failed: {self.write_error}; recording stopped, '
+                f'{held} (quad_analyze recovers it)')
 
 
 def _msg_class(mtype):
@@ -148,22 +182,41 @@ def main(args=None):
     code = 0
     try:
         node = RecorderNode()
+        node.stop = stop
         executor = make_executor(node)
         print(f'bag_recorder: recording to {node.bag_path}', flush=True)
         spin_batched(executor, stop, lambda: node.received, BATCH_PERIOD)
-        node.last_rx_wall = time.monotonic()
-        if rclpy.ok():
-            node.drain(executor)
+        if node.write_error is None:
+            if stop.signum is not None:
+                print(f'bag_recorder: stopping on {signal_name(stop.signum)}: taking what '
+                      'DDS still holds, then closing the bag', flush=True)
+            node.last_rx_wall = time.monotonic()
+            if rclpy.ok():
+                node.drain(executor)
     except (ConfigError, BagError) as exc:
-        print(f'bag_recorder: {exc}', file=sys.stderr)
-        code = 2
+        print(f'bag_recorder: {exc}', file=sys.stderr, flush=True)
+        code = 2 if node is None else 1
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     finally:
         if node is not None:
-            node.writer.close()
-            print(f'bag_recorder: wrote {sum(node.writer.counts.values())} messages to '
-                  f'{node.bag_path}', flush=True)
+            if node.write_error is not None:
+                try:
+                    node.writer.close()  # releases the file; it stays unfinished
+                except BagError:
+                    pass
+                print(node.write_failure(), file=sys.stderr, flush=True)
+                code = 1
+            else:
+                try:
+                    node.writer.close()
+                except BagError as exc:
+                    print(f'bag_recorder: closing the bag failed: {exc}', file=sys.stderr,
+                          flush=True)
+                    code = 1
+                else:
+                    print(f'bag_recorder: wrote {sum(node.writer.counts.values())} messages '
+                          f'to {node.bag_path}', flush=True)
             node.destroy_node()
         rclpy.try_shutdown()
     return code

@@ -7,6 +7,7 @@ Only this module and the *_node.py / message modules import rclpy.
 import math
 import os
 import struct
+import time
 
 from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescriptor,
                                 ParameterType)
@@ -89,6 +90,20 @@ def declare_specs(node, specs, values, read_only=()):
 def current_values(node, specs):
     """Return {name: value} of the declared parameters of specs."""
     return {s.name: node.get_parameter(s.name).value for s in specs}
+
+
+def deserialize_checked(data, msg_type):
+    """
+    Return the message of serialized bytes.
+
+    :raises ValueError: not a valid CDR message of that type (rclpy raises RMWError, a
+        RuntimeError, which would otherwise kill the node from inside its callback)
+    """
+    from rclpy.serialization import deserialize_message
+    try:
+        return deserialize_message(data, msg_type)
+    except RuntimeError:
+        raise ValueError(f'malformed {msg_type.__name__} message (bad CDR)') from None
 
 
 def stamp_ns(stamp):
@@ -548,7 +563,17 @@ def rotor_joint_values(w, b_drag):
 
 
 def flush_publishers(pubs, timeout=5.0):
-    """Wait until every subscriber of each publisher acknowledged what was published."""
+    """
+    Wait until every subscriber of each publisher acknowledged what was published, at most
+    timeout [s] wall in all (one deadline shared by the publishers: a subscriber that died
+    never acknowledges, and a node should not wait for it once per topic).
+
+    :return: True if everything was acknowledged in time
+    """
     from rclpy.duration import Duration
+    deadline = time.monotonic() + timeout
+    done = True
     for pub in pubs:
-        pub.wait_for_all_acked(Duration(seconds=timeout))
+        left = max(deadline - time.monotonic(), 0.0)
+        done = pub.wait_for_all_acked(Duration(seconds=left)) and done
+    return done

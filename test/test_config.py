@@ -52,13 +52,16 @@ def shipped_yaml():
     return sorted(glob.glob(os.path.join(qc.config_dir(), '*.yaml')))
 
 
-def test_the_three_config_files_are_shipped():
-    """config_dir() holds vehicle.yaml, controller.yaml and scenarios.yaml."""
+CONFIG_FILES = ['vehicle.yaml', 'controller.yaml', 'scenarios.yaml', 'recording.yaml']
+
+
+def test_the_config_files_are_shipped():
+    """config_dir() holds vehicle.yaml, controller.yaml, scenarios.yaml, recording.yaml."""
     names = {os.path.basename(p) for p in shipped_yaml()}
-    assert {'vehicle.yaml', 'controller.yaml', 'scenarios.yaml'} <= names
+    assert set(CONFIG_FILES) <= names
 
 
-@pytest.mark.parametrize('name', ['vehicle.yaml', 'controller.yaml', 'scenarios.yaml'])
+@pytest.mark.parametrize('name', CONFIG_FILES)
 def test_every_value_line_has_unit_and_source(name):
     """Each 'key: value' line (a flow mapping counts once) carries '# [unit] source: ...'."""
     path = os.path.join(qc.config_dir(), name)

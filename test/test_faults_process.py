@@ -1,0 +1,737 @@
+"""
+Faults injected into the real processes (issue 6, items 2, 4 and 7): what the user sees.
+
+Each test starts the installed .venv/bin/quad_bringup (its own ROS domain, its bag under
+tmp_path), waits until the flight is under way (odometry in the bag's complete chunks), injects
+one fault (a signal to a node or to quad_bringup, a file-size limit, an unusable bag folder)
+and checks the exit code and the one line quad_bringup prints, that the bag is readable by
+rosbags (a reader we did not write) and by quad_bsmc.analysis.load_run and holds the run up to
+the fault, that no process of the run is left and that no Fast DDS shared-memory file the run
+created is left in /dev/shm. Figures (time to stop, simulated time lost) are printed (-s).
+"""
+
+import os
+import re
+import resource
+import shutil
+import signal
+import subprocess
+import sys
+import threading
+import time
+
+import numpy as np
+import pytest
+import yaml
+
+from quad_sim import bringup
+from quad_sim.bag import BagError, BagReader
+from quad_sim.cli import UsageError
+from quad_sim.config import config_dir, defaults, PLANT_SPECS
+
+pytestmark = pytest.mark.timeout(240)
+
+REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+BRINGUP = os.path.join(os.path.dirname(sys.executable), 'quad_bringup')
+SHM = '/dev/shm'
+DT = defaults(PLANT_SPECS, ('vehicle.yaml',), ('plant_sim',))['plant.dt']  # [s]
+FLIGHT_S = 8.0            # [s] simulated: long enough to be still flying at the injection
+UNDER_WAY_S = 1.0         # [s] simulated odometry in complete chunks before the injection
+START_TIMEOUT = 120.0     # [s] wall: start-up, discovery settle, first chunks
+STOP_TIMEOUT = 60.0       # [s] wall: quad_bringup exits after the fault (it allows 25 s per node)
+STEP_TOPICS = ('/odom', '/rotor_cmd', '/rotor_speeds')
+PLANT_STOPPED = re.compile(r'\[plant_sim\]: stopped at t = ([0-9.]+) s')
+FAILSAFE = re.compile(r'\[plant_sim\]: failsafe at t = ([0-9.]+) s: no rotor_cmd for .* '
+                      r'descending')
+HOVER_HOLD = re.compile(r'\[plant_sim\]: failsafe at t = ([0-9.]+) s: no rotor_cmd for .* '
+                        r'holding hover thrust')
+
+
+def domain(offset):
+    """Return a ROS domain of this test (0..101, distinct per offset, beside conftest's)."""
+    base = int(os.environ.get('ROS_DOMAIN_ID', '0'))
+    return 10 + (base + 11 * offset) % 90
+
+
+# -- processes and shared memory ----------------------------------------------------------
+
+def _read(path):
+    try:
+        with open(path, 'rb') as f:
+            return f.read()
+    except OSError:
+        return None
+
+
+def children_of(pid):
+    """Return {pid: cmdline} of the processes whose parent is pid."""
+    out = {}
+    for d in os.listdir('/proc'):
+        if not d.isdigit():
+            continue
+        stat = _read(f'/proc/{d}/stat')
+        cmd = _read(f'/proc/{d}/cmdline')
+        if stat is None or cmd is None:
+            continue
+        if int(stat.rsplit(b')', 1)[1].split()[1]) == pid:
+            out[int(d)] = cmd.replace(b'\0', b' ').decode(errors='replace')
+    return out
+
+
+def alive(pid):
+    """Return True if pid is a process that is not a zombie."""
+    stat = _read(f'/proc/{pid}/stat')
+    return stat is not None and stat.rsplit(b')', 1)[1].split()[0] != b'Z'
+
+
+def processes_of_run(dom, marker):
+    """Return the live processes with ROS_DOMAIN_ID=dom whose command line names marker."""
+    found = []
+    want = f'ROS_DOMAIN_ID={dom}'.encode()
+    for d in os.listdir('/proc'):
+        if not d.isdigit() or int(d) == os.getpid():
+            continue
+        env, cmd = _read(f'/proc/{d}/environ'), _read(f'/proc/{d}/cmdline')
+        if env and cmd and want in env.split(b'\0') and marker.encode() in cmd and alive(d):
+            found.append((int(d), cmd.replace(b'\0', b' ').decode(errors='replace')))
+    return found
+
+
+def is_dds_file(name):
+    """Return True for a Fast DDS shared-memory file name."""
+    return name.startswith('fastrtps_') or name.startswith('sem.fastrtps_')
+
+
+def dds_files():
+    """Return the set of Fast DDS files in /dev/shm."""
+    try:
+        return {n for n in os.listdir(SHM) if is_dds_file(n)}
+    except OSError:
+        return set()
+
+
+def dds_files_used_by(pids):
+    """Return the Fast DDS files in /dev/shm that the processes map or hold open."""
+    used = set()
+    for pid in pids:
+        maps = _read(f'/proc/{pid}/maps') or b''
+        for line in maps.decode(errors='replace').splitlines():
+            if f'{SHM}/' in line:
+                used.add(line.split(f'{SHM}/', 1)[1].split()[0])
+        try:
+            fds = os.listdir(f'/proc/{pid}/fd')
+        except OSError:
+            continue
+        for fd in fds:
+            try:
+                target = os.readlink(f'/proc/{pid}/fd/{fd}')
+            except OSError:
+                continue
+            if target.startswith(f'{SHM}/'):
+                used.add(target[len(SHM) + 1:])
+    return {n for n in used if is_dds_file(n)}
+
+
+def all_pids():
+    """Return every pid on the machine."""
+    return [int(d) for d in os.listdir('/proc') if d.isdigit()]
+
+
+class Run:
+    """One quad_bringup process with its output collected, its children and their files."""
+
+    def __init__(self, tmp_path, dom, *extra, duration=FLIGHT_S, preexec_fn=None, env=None):
+        """Start quad_bringup (lockstep circle unless extra says otherwise)."""
+        self.dom = dom
+        self.marker = str(tmp_path)
+        self.bag = os.path.join(str(tmp_path), 'run')
+        self.shm_before = dds_files()
+        self.env = dict(os.environ if env is None else env)
+        self.env.update(ROS_DOMAIN_ID=str(dom), ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST',
+                        PYTHONUNBUFFERED='1')
+        self.env.setdefault('NUMBA_CACHE_DIR', os.path.join(REPO, '.numba_cache'))
+        cmd = [BRINGUP, '--scenario', 'circle', '--duration', str(duration), '--bag-dir',
+               str(tmp_path), '--bag-name', 'run', '--domain-id', str(dom), *extra]
+        self.t0 = time.monotonic()
+        self.p = subprocess.Popen(cmd, env=self.env, stdout=subprocess.PIPE,
+                                  stderr=subprocess.PIPE, text=True, preexec_fn=preexec_fn)
+        self.out, self.err = [], []
+        self.kids = {}
+        self.shm_used = set()
+        self._pumps = [threading.Thread(target=self._pump, args=(s, dst), daemon=True)
+                       for s, dst in ((self.p.stdout, self.out), (self.p.stderr, self.err))]
+        for th in self._pumps:
+            th.start()
+
+    @staticmethod
+    def _pump(stream, dst):
+        for line in stream:
+            dst.append(line.rstrip('\n'))
+
+    def note(self):
+        """Remember the node processes and the shared-memory files they use."""
+        for pid, cmd in children_of(self.p.pid).items():
+            if self.marker in cmd:
+                self.kids[pid] = cmd
+        self.shm_used |= dds_files_used_by([p for p in self.kids if alive(p)])
+
+    def node_pid(self, module):
+        """Return the pid of the node process running the given module."""
+        self.note()
+        pids = [p for p, c in self.kids.items() if f'-m {module} ' in c and alive(p)]
+        assert len(pids) == 1, (module, self.kids)
+        return pids[0]
+
+    def progress(self, topic='/odom'):
+        """Return the messages of topic in the complete chunks of the live bag (0 if none)."""
+        try:
+            return BagReader(self.bag, recover=True).counts.get(topic, 0)
+        except (BagError, OSError):
+            return 0
+
+    def wait_under_way(self, sim_s=UNDER_WAY_S, topic='/odom', timeout=START_TIMEOUT):
+        """Wait until the bag holds sim_s [s] of topic; return the count."""
+        end = time.monotonic() + timeout
+        while time.monotonic() < end:
+            self.note()
+            n = self.progress(topic)
+            if n * DT >= sim_s:
+                return n
+            assert self.p.poll() is None, self.text()
+            time.sleep(0.2)
+        raise AssertionError(f'no {sim_s} s of {topic} within {timeout} s: {self.text()}')
+
+    def wait(self, timeout=STOP_TIMEOUT):
+        """Wait for quad_bringup to exit; return its exit code."""
+        rc = self.p.wait(timeout=timeout)
+        for th in self._pumps:
+            th.join(timeout=10.0)
+        return rc
+
+    def text(self):
+        """Return what quad_bringup printed (stderr then stdout)."""
+        return '\n'.join(self.err + self.out)
+
+    def left_running(self):
+        """Return the processes of this run that are still alive."""
+        left = {pid for pid in self.kids if alive(pid)}
+        left |= {pid for pid, _ in processes_of_run(self.dom, self.marker)}
+        if alive(self.p.pid) and self.p.poll() is None:
+            left.add(self.p.pid)
+        return sorted(left)
+
+    def leaked_shm(self):
+        """Return the Fast DDS files the run used that it created and left unused (a port's
+        lock file and semaphore are in use while the port is: other runs on the machine may
+        have taken a port number ours gave back)."""
+        mine = (self.shm_used - self.shm_before) & dds_files()
+        used = dds_files_used_by(all_pids())
+        used |= {f'{n}_el' for n in used} | {f'sem.{n}_mutex' for n in used}
+        return sorted(mine - used)
+
+    def kill(self):
+        """Kill whatever of this run still runs (cleanup)."""
+        for pid in set(self.kids) | {p for p, _ in processes_of_run(self.dom, self.marker)}:
+            for sig in (signal.SIGCONT, signal.SIGKILL):
+                try:
+                    os.kill(pid, sig)
+                except OSError:
+                    pass
+        if self.p.poll() is None:
+            self.p.kill()
+            self.p.wait(timeout=30)
+
+
+def plant_stopped_at(run):
+    """Return the simulated time [s] plant_sim logged when it was stopped."""
+    hits = [float(m.group(1)) for ln in run.err for m in [PLANT_STOPPED.search(ln)] if m]
+    assert hits, run.text()
+    return hits[-1]
+
+
+# -- bags ---------------------------------------------------------------------------------
+
+def rosbags_counts(bag):
+    """Read every message with rosbags; return ({topic: counted}, {topic: metadata count},
+    {topic: sorted log times [ns]} of the per-step topics)."""
+    from rosbags.rosbag2 import Reader
+    counted, stamps = {}, {t: [] for t in STEP_TOPICS}
+    with Reader(bag) as reader:
+        meta = {c.topic: c.msgcount for c in reader.connections}
+        for conn, t, _ in reader.messages():
+            counted[conn.topic] = counted.get(conn.topic, 0) + 1
+            if conn.topic in stamps:
+                stamps[conn.topic].append(t)
+    return counted, meta, {k: np.sort(np.array(v)) for k, v in stamps.items()}
+
+
+def metadata_counts(bag):
+    """Return {topic: message_count} of metadata.yaml."""
+    with open(os.path.join(bag, 'metadata.yaml'), encoding='utf-8') as f:
+        info = yaml.safe_load(f)['rosbag2_bagfile_information']
+    return {t['topic_metadata']['name']: t['message_count']
+            for t in info['topics_with_message_count']}
+
+
+CHUNK_SKEW_S = 0.1  # [s] how far apart the per-step topics may end in a bag cut at a chunk
+
+
+def check_steps(stamps, recovered=False):
+    """Check the per-step topics: every step from 0 on once, and the counts of a cut
+    anywhere in a step (odom of step k, then rotor_cmd k, then rotor_speeds k) or, in a bag
+    recovered up to its last complete chunk, ends within CHUNK_SKEW_S (the recorder takes the
+    topics in bursts); return the number of applied steps."""
+    n = len(stamps['/rotor_speeds'])
+    counts = {t: len(v) for t, v in stamps.items()}
+    for topic in STEP_TOPICS:
+        k = len(stamps[topic])
+        assert np.array_equal(stamps[topic], np.arange(k) * int(round(DT * 1e9))), topic
+    if recovered:
+        assert max(counts.values()) - min(counts.values()) <= CHUNK_SKEW_S / DT, counts
+    else:
+        assert n <= counts['/rotor_cmd'] <= counts['/odom'] <= n + 1, counts
+    return n
+
+
+def check_complete_bag(bag, recovered=False):
+    """A closed (or recovered) bag: metadata.yaml, rosbags reads every message, the counts
+    agree with metadata.yaml, the per-step topics are whole; return the number of applied
+    steps."""
+    assert os.path.isfile(os.path.join(bag, 'metadata.yaml'))
+    counted, meta, stamps = rosbags_counts(bag)
+    declared = metadata_counts(bag)
+    assert {t: c for t, c in declared.items() if c} == counted
+    assert {t: c for t, c in meta.items() if c} == counted
+    return check_steps(stamps, recovered)
+
+
+def check_nothing_left(run):
+    """No process of the run and no shared-memory file it created is left."""
+    deadline = time.monotonic() + 10.0
+    while run.left_running() and time.monotonic() < deadline:
+        time.sleep(0.1)
+    assert run.left_running() == [], run.left_running()
+    assert run.shm_used, 'the run was never seen using shared memory'
+    leaked = run.leaked_shm()
+    assert leaked == [], leaked
+
+
+def report(name, **figures):
+    """Print the measured figures of a test (pytest -s shows them)."""
+    print(f'\n[{name}] ' + ', '.join(f'{k} {v}' for k, v in figures.items()))
+
+
+# -- 1. a controller killed in lockstep ---------------------------------------------------
+
+def test_controller_killed_mid_flight_stops_the_run(tmp_path):
+    """Given a lockstep flight under way, when bsmc_controller is SIGKILLed, then
+    quad_bringup names it, stops every other process and exits 1 within STOP_TIMEOUT; no
+    process or shared-memory file of the run is left (bringup removes the killed node's);
+    the bag is closed and holds every step up to the kill."""
+    run = Run(tmp_path, domain(0))
+    try:
+        seen = run.wait_under_way()
+        pid = run.node_pid('quad_bsmc.controller_node')
+        t_kill = time.monotonic()
+        os.kill(pid, signal.SIGKILL)
+        rc = run.wait()
+        t_stop = time.monotonic() - t_kill
+        text = run.text()
+        assert rc == 1, text
+        assert 'quad_bringup: bsmc_controller was killed by SIGKILL; stopped every node' \
+            in text
+        assert 'Traceback' not in text
+        check_nothing_left(run)
+        n = check_complete_bag(run.bag)
+        assert n >= seen - 1
+        assert plant_stopped_at(run) == pytest.approx(n * DT, abs=1e-9)
+        from quad_bsmc.analysis import load_run
+        data = load_run(run.bag)
+        # load_run keeps the steps that also have the controller's attitude_reference: what
+        # the controller had published but not yet delivered when it was killed is missing,
+        # and it says so
+        k = len(data.t)
+        assert np.allclose(data.t, np.arange(k) * DT) and np.all(np.isfinite(data.meas))
+        assert 0 <= (n - k) * DT <= 1.0
+        lost = rosbags_counts(run.bag)[0]['/odom'] - k   # states the controller never answered
+        assert lost >= 1 and data.warning == (
+            f'{lost} odometry steps without the controller topics of the same stamp are not '
+            f'analysed ({lost} after t = {data.t[-1]:.3f} s)'), data.warning
+        counted = rosbags_counts(run.bag)[0]
+        with open(os.path.join(run.bag, 'run_info.yaml'), encoding='utf-8') as f:
+            info = yaml.safe_load(f)
+        report('controller SIGKILL', exit=rc, stop_wall_s=round(t_stop, 2),
+               steps_in_bag=n, seen_before_kill=seen, load_run_steps=k,
+               counts={t.lstrip('/'): c for t, c in counted.items()},
+               shm_removed=len(info.get('shm_files_removed', [])))
+        assert t_stop < STOP_TIMEOUT
+    finally:
+        run.kill()
+
+
+# -- 2. SIGTERM / SIGINT to quad_bringup --------------------------------------------------
+
+@pytest.mark.parametrize('sig', [signal.SIGTERM, signal.SIGINT], ids=['SIGTERM', 'SIGINT'])
+def test_signal_to_bringup_closes_the_bag(tmp_path, sig):
+    """Given a flight under way, when quad_bringup gets SIGTERM or SIGINT, then it stops
+    every node, exits 128 + N (143, 130), and leaves a complete bag (metadata.yaml, rosbags
+    reads it, counts agree, every step up to the stop), no process, no shared memory."""
+    run = Run(tmp_path, domain(1 if sig == signal.SIGTERM else 2))
+    try:
+        seen = run.wait_under_way()
+        t_sig = time.monotonic()
+        run.p.send_signal(sig)
+        rc = run.wait()
+        t_stop = time.monotonic() - t_sig
+        text = run.text()
+        assert rc == bringup.EXIT_SIGNAL_BASE + sig, text
+        name = signal.Signals(sig).name
+        assert (f'quad_bringup: interrupted by {name}: stopped every node, the bag is kept'
+                in text)
+        assert 'Traceback' not in text
+        check_nothing_left(run)
+        n = check_complete_bag(run.bag)
+        assert n >= seen and n * DT < FLIGHT_S
+        assert plant_stopped_at(run) == pytest.approx(n * DT, abs=1e-9)
+        report(f'quad_bringup {name}', exit=rc, stop_wall_s=round(t_stop, 2),
+               steps_in_bag=n)
+    finally:
+        run.kill()
+
+
+# -- 3. and 4. the recorder stopped or killed alone ---------------------------------------
+
+def test_recorder_sigterm_closes_its_bag_and_stops_the_run(tmp_path):
+    """Given a flight under way, when bag_recorder alone gets SIGTERM, then its bag is
+    closed (rosbags reads it, nothing missing up to the plant's stop), and quad_bringup says
+    the run is no longer recorded, stops every node and exits 1."""
+    run = Run(tmp_path, domain(3))
+    try:
+        seen = run.wait_under_way()
+        pid = run.node_pid('quad_sim.recorder_node')
+        t_sig = time.monotonic()
+        os.kill(pid, signal.SIGTERM)
+        rc = run.wait()
+        t_stop = time.monotonic() - t_sig
+        text = run.text()
+        assert rc == 1, text
+        assert ('quad_bringup: bag_recorder stopped on SIGTERM before the end of the run: '
+                'the run is no longer recorded; stopped every node') in text
+        assert 'Traceback' not in text
+        check_nothing_left(run)
+        n = check_complete_bag(run.bag)
+        t_plant = plant_stopped_at(run)
+        assert n >= seen and t_plant < FLIGHT_S
+        # the recorder drained until the plant stopped: not one step is missing
+        assert n * DT == pytest.approx(t_plant, abs=1e-9)
+        report('recorder SIGTERM', exit=rc, stop_wall_s=round(t_stop, 2), steps_in_bag=n,
+               plant_stopped_s=t_plant)
+    finally:
+        run.kill()
+
+
+def test_recorder_sigkill_loses_at_most_about_one_second(tmp_path):
+    """Given a flight under way, when bag_recorder is SIGKILLed, then quad_bringup says so,
+    stops every node, exits 1 and recovers the bag; load_run and rosbags read it, and it ends
+    at most about one simulated second (one chunk, plus bringup's reaction) before the time
+    the plant was stopped, which is after the kill."""
+    run = Run(tmp_path, domain(4))
+    try:
+        seen = run.wait_under_way()
+        pid = run.node_pid('quad_sim.recorder_node')
+        t_kill = time.monotonic()
+        os.kill(pid, signal.SIGKILL)
+        rc = run.wait()
+        t_stop = time.monotonic() - t_kill
+        text = run.text()
+        assert rc == 1, text
+        assert ('quad_bringup: bag_recorder was killed by SIGKILL: the run is no longer '
+                'recorded; stopped every node') in text
+        assert 'quad_bringup: the bag was not closed: recovered ' in text
+        assert 'Traceback' not in text
+        check_nothing_left(run)
+        from quad_bsmc.analysis import load_run
+        data = load_run(run.bag)
+        t_last = data.t[-1]
+        t_plant = plant_stopped_at(run)
+        lost = t_plant - t_last
+        report('recorder SIGKILL', exit=rc, stop_wall_s=round(t_stop, 2),
+               last_step_in_bag_s=round(t_last, 3), plant_stopped_s=t_plant,
+               lost_s=round(lost, 3))
+        # the complete chunks seen before the kill are all there (a step also needs the
+        # controller's topics, which reach the recorder a few steps after the odometry)
+        assert t_last >= (seen - 1) * DT - 0.1
+        assert 0.0 <= lost <= 1.0 + 0.25  # one chunk [s] + bringup's reaction to the kill
+        # bringup rewrote it into a complete bag: another reader opens it
+        n = check_complete_bag(run.bag, recovered=True)
+        assert (n - 1) * DT >= t_last - 1e-9
+    finally:
+        run.kill()
+
+
+# -- 5. the real-time failsafe ------------------------------------------------------------
+
+GENTLE = {'kind': 'circle', 'radius': 0.2, 'omega': 0.5, 'z': 0.2, 'yaw': 0.0}  # [m, rad/s,
+# m, rad]: a small slow circle near the start, so that the commands a real-time plant holds
+# while a loaded machine delays the controller (or while it is stopped) tilt the vehicle little
+
+
+def config_with_scenario(tmp_path, name, trajectory):
+    """Return a copy of config/ whose scenarios.yaml has one more scenario (name)."""
+    cfg = tmp_path / 'config'
+    shutil.copytree(config_dir(), cfg)
+    data = yaml.safe_load((cfg / 'scenarios.yaml').read_text())
+    data['trajectories'][name] = dict(trajectory)
+    data['scenarios'][name] = {'trajectory': name}
+    (cfg / 'scenarios.yaml').write_text(yaml.safe_dump(data, sort_keys=False))
+    return str(cfg)
+
+
+def plant_topics(bag):
+    """
+    Return (t [s] (N,), rotor_speeds [rad/s] (N, 4), meas (N, 12)) of every plant step in a
+    bag, from /rotor_speeds and /odom (load_run keeps only the steps the controller answered).
+    """
+    from types import SimpleNamespace
+    from quad_bsmc import cdr_fast
+    from quad_sim.bag import BagReader
+    from quad_sim.frames import odom_to_state
+    speeds, odom = {}, {}
+    for topic, _, raw in BagReader(bag).messages(['/rotor_speeds', '/odom']):
+        if topic == '/rotor_speeds':
+            t, w = cdr_fast.joint_state_velocity(raw)
+            speeds[t] = tuple(w)
+        else:
+            t, o = cdr_fast.odometry(raw)
+            m = np.empty(12)
+            odom_to_state(o, m)
+            odom[t] = m
+    keys = sorted(k for k in speeds if k in odom)
+    return SimpleNamespace(t=np.array(keys) * 1e-9,
+                           rotor_speeds=np.array([speeds[k] for k in keys]),
+                           meas=np.array([odom[k] for k in keys]))
+
+
+def test_realtime_failsafe_is_in_the_bag(tmp_path):
+    """Given a real-time flight under way, when bsmc_controller stops answering (SIGSTOP,
+    alive), then once its last command is failsafe_stale old the plant applies the hover speed
+    on every rotor until failsafe_grace, then sqrt(failsafe_thrust) x the hover speed, logs
+    both phases, and the bag's rotor_speeds show them."""
+    from quad_bsmc.analysis import load_run
+    from quad_sim.model import VehicleParams
+    from quad_sim.plant_node import RUN_DEFAULTS
+    grace = RUN_DEFAULTS['failsafe_grace']  # [s]
+    stale = RUN_DEFAULTS['failsafe_stale']  # [s]
+    silent = grace + 1.0  # [s] wall the controller stays stopped
+    env = dict(os.environ,
+               QUAD_BSMC_CONFIG_DIR=config_with_scenario(tmp_path, 'gentle', GENTLE))
+    run = Run(tmp_path, domain(5), '--realtime', '--scenario', 'gentle', duration=6.0,
+              env=env)
+    pid = None
+    try:
+        run.wait_under_way(topic='/rotor_cmd')  # the controller answers (kernels compiled)
+        pid = run.node_pid('quad_bsmc.controller_node')
+        os.kill(pid, signal.SIGSTOP)
+        time.sleep(silent)
+        os.kill(pid, signal.SIGCONT)
+        rc = run.wait()
+        text = run.text()
+        assert rc in (0, bringup.EXIT_DIVERGED), text
+        data = plant_topics(run.bag)   # every plant step, answered by the controller or not
+        v = VehicleParams(**{k.split('.', 1)[1]: val for k, val in
+                             load_run(run.bag).vehicle.items()})
+        w_fs = np.sqrt(RUN_DEFAULTS['failsafe_thrust']) * v.hover_speed()  # [rad/s]
+        w_h = v.hover_speed()  # [rad/s]
+        t_fs = [float(m.group(1)) for ln in run.err for m in [FAILSAFE.search(ln)] if m]
+        t_h = [float(m.group(1)) for ln in run.err for m in [HOVER_HOLD.search(ln)] if m]
+        # the silence: the first hover hold after 1 s, then the descent after it (a loaded
+        # machine can also delay the first command past the grace at start-up, and after
+        # SIGCONT the controller's backlog can leave more stale moments, each logged again)
+        t_h = min(t for t in t_h if t > 1.0)
+        t_fs = min(t for t in t_fs if t > t_h)
+        k_fs = int(np.searchsorted(data.t, t_fs - DT / 2))
+        k_h = int(np.searchsorted(data.t, t_h - DT / 2))
+        w = data.rotor_speeds
+        assert data.t[k_fs] == pytest.approx(t_fs, abs=1e-9)
+        # hover thrust on every rotor from the hold line to the descent line, and the
+        # command before it was not
+        assert np.all(w[k_h:k_fs] == w_h) and not np.all(w[k_h - 1] == w_h)
+        # after the grace: exactly the failsafe speed on every rotor, for the rest of the
+        # silence (or until the run ended)
+        fs = np.all(w == w_fs, axis=1)
+        k_end = k_fs + int(np.argmin(fs[k_fs:])) if not fs[k_fs:].all() else len(fs)
+        fs_s = (k_end - k_fs) * DT
+        hold_s = (k_fs - k_h) * DT   # ~ grace - stale (the wall clock paces the steps)
+        tilt = np.abs(data.meas[k_fs:k_end, 6:8]).max() if k_end > k_fs else 0.0  # [rad]
+        report('real-time failsafe', exit=rc, failsafe_at_s=t_fs, held_s=round(hold_s, 3),
+               failsafe_s=round(fs_s, 3), w_failsafe=round(w_fs, 2),
+               tilt_at_failsafe_rad=round(float(np.abs(data.meas[k_fs, 6:8]).max()), 3),
+               max_tilt_in_failsafe_rad=round(float(tilt), 3))
+        assert (grace - stale) * 0.6 <= hold_s <= (grace - stale) * 1.2
+        assert fs_s >= min(silent - grace - 0.3, (len(fs) - k_fs) * DT)
+        assert f'descending at {RUN_DEFAULTS["failsafe_thrust"]:g} m g' in text
+        check_nothing_left(run)
+    finally:
+        if pid is not None:
+            try:
+                os.kill(pid, signal.SIGCONT)
+            except OSError:
+                pass
+        run.kill()
+
+
+# -- 6. the bag folder: unwritable, too small, a write failing mid-run --------------------
+
+def test_unwritable_bag_folder_exits_2_before_starting(tmp_path):
+    """Given a bag folder that cannot be created (under a regular file) or written (/proc;
+    we run as root, so permission bits would not stop us), quad_bringup prints one line
+    naming the folder and exits 2 without starting a node."""
+    blocker = tmp_path / 'a_file'
+    blocker.write_text('not a folder')
+    cases = ((str(blocker / 'sub'), 'cannot create the bag folder: Not a directory'),
+             ('/proc', 'the bag folder is not writable'))
+    env = dict(os.environ, ROS_DOMAIN_ID=str(domain(6)), ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST')
+    for folder, why in cases:
+        res = subprocess.run([BRINGUP, '--duration', '1', '--bag-dir', folder, '--bag-name',
+                              'run', '--domain-id', str(domain(6))], env=env,
+                             capture_output=True, text=True, timeout=120)
+        assert res.returncode == 2, res.stderr
+        lines = res.stderr.strip().splitlines()
+        assert len(lines) == 1 and lines[0].startswith(f'quad_bringup: {folder}: {why}'), \
+            lines
+        assert res.stdout == ''
+        assert processes_of_run(domain(6), 'quad_') == []
+    assert sorted(os.listdir(tmp_path)) == ['a_file']
+
+
+def test_recorder_alone_refuses_an_unusable_bag_path(tmp_path):
+    """bag_recorder started by hand with a bag_path it cannot create says so in one line
+    and exits 2."""
+    blocker = tmp_path / 'a_file'
+    blocker.write_text('not a folder')
+    recorder = os.path.join(os.path.dirname(sys.executable), 'bag_recorder')
+    env = dict(os.environ, ROS_DOMAIN_ID=str(domain(6)), ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST')
+    res = subprocess.run([recorder, '--ros-args', '-p', f'bag_path:={blocker}/sub/bag'],
+                         env=env, capture_output=True, text=True, timeout=120)
+    assert res.returncode == 2, res.stderr
+    lines = res.stderr.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith(
+        f'bag_recorder: cannot create bag directory {blocker}/sub/bag: Not a directory'), lines
+    assert 'recording to' not in res.stdout
+
+
+class _Fs:
+    """A fake os.statvfs result."""
+
+    def __init__(self, free_bytes, frsize=4096):
+        self.f_frsize = frsize
+        self.f_bavail = free_bytes // frsize
+
+
+def test_free_space_check_counts_the_expected_bag(tmp_path):
+    """check_bag_folder refuses a file system with less free space than bytes per simulated
+    second x duration x margin + the minimum of config/recording.yaml, in one line naming
+    the folder, the figures and the file; it accepts one with enough."""
+    fig = bringup.recording_figures()
+    assert fig['bag.bytes_per_sim_second'] > 0
+    need = bringup.bag_bytes_needed(50.0)
+    assert need == pytest.approx(fig['bag.bytes_per_sim_second'] * 50.0
+                                 * fig['bag.size_margin'] + fig['bag.min_free'])
+    bringup.check_bag_folder(str(tmp_path), 50.0, statvfs=lambda p: _Fs(int(need) + 8192))
+    with pytest.raises(UsageError) as err:
+        bringup.check_bag_folder(str(tmp_path), 50.0, statvfs=lambda p: _Fs(int(need) - 8192))
+    msg = str(err.value)
+    assert msg.startswith(f'{tmp_path}: not enough free space for the bag: ')
+    assert 'recording.yaml' in msg and '50 s' in msg and '\n' not in msg
+    assert os.listdir(tmp_path) == []  # the probe file is gone
+
+
+def test_too_little_free_space_exits_2_before_starting(tmp_path):
+    """Given a bag size figure that no disk can hold (a copy of config/ with
+    bytes_per_sim_second raised), quad_bringup says there is not enough free space and exits
+    2 before starting any node."""
+    cfg = tmp_path / 'config'
+    shutil.copytree(config_dir(), cfg)
+    text = (cfg / 'recording.yaml').read_text()
+    new = re.sub(r'bytes_per_sim_second: [0-9.e+]+', 'bytes_per_sim_second: 1.0e15', text)
+    assert new != text
+    (cfg / 'recording.yaml').write_text(new)
+    bags = tmp_path / 'bags'
+    env = dict(os.environ, QUAD_BSMC_CONFIG_DIR=str(cfg), ROS_DOMAIN_ID=str(domain(7)),
+               ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST')
+    res = subprocess.run([BRINGUP, '--duration', '1', '--bag-dir', str(bags), '--domain-id',
+                          str(domain(7))], env=env, capture_output=True, text=True,
+                         timeout=120)
+    assert res.returncode == 2, res.stderr
+    lines = res.stderr.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith(
+        f'quad_bringup: {bags}: not enough free space for the bag: '), lines
+    assert os.listdir(bags) == []
+    assert processes_of_run(domain(7), 'quad_') == []
+
+
+def test_disk_write_failure_mid_run(tmp_path):
+    """Given a file-size limit (RLIMIT_FSIZE, SIGXFSZ ignored: write() fails with EFBIG as on
+    a full disk) on the run, when the bag outgrows it, then bag_recorder says the disk write
+    failed and what the bag holds, exits 1, quad_bringup stops every node and exits 1, and
+    the bag is recovered up to the failure (load_run and rosbags read it)."""
+    limit = 1_500_000  # [B]: above a Fast DDS segment (0.55 MB), about 2.5 s of bag
+
+    def limit_file_size():
+        resource.setrlimit(resource.RLIMIT_FSIZE, (limit, limit))
+        signal.signal(signal.SIGXFSZ, signal.SIG_IGN)
+    run = Run(tmp_path, domain(8), preexec_fn=limit_file_size)
+    try:
+        end = time.monotonic() + START_TIMEOUT
+        while run.p.poll() is None and time.monotonic() < end:
+            run.note()
+            time.sleep(0.2)
+        rc = run.wait()
+        text = run.text()
+        assert rc == 1, text
+        failed = [ln for ln in run.err if ln.startswith('[bag_recorder] bag_recorder: disk '
+                                                        'write failed: ')]
+        assert len(failed) == 1, text
+        assert 'File too large' in failed[0]
+        upto = float(re.search(r'holds the messages up to t = ([0-9.]+) s', failed[0]).group(1))
+        assert ('quad_bringup: bag_recorder exited with code 1 (error): disk write failed: '
+                in text and 'the run is no longer recorded; stopped every node' in text)
+        assert 'quad_bringup: the bag was not closed: recovered ' in text
+        assert 'Traceback' not in text
+        check_nothing_left(run)
+        mcap = os.path.join(run.bag, 'run_0.mcap')
+        assert os.path.getsize(mcap) <= limit
+        from quad_bsmc.analysis import load_run
+        data = load_run(run.bag)
+        t_plant = plant_stopped_at(run)
+        report('disk write failure', exit=rc, recorder_says_upto_s=upto,
+               last_step_in_bag_s=round(data.t[-1], 3), plant_stopped_s=t_plant)
+        # the bag holds what the recorder said (reference chunks are stamped up to 0.1 s
+        # ahead of the step they start at)
+        assert upto - 0.15 <= data.t[-1] <= upto
+        assert t_plant < FLIGHT_S
+        n = check_complete_bag(run.bag, recovered=True)
+        assert (n - 1) * DT >= data.t[-1] - 1e-9
+    finally:
+        run.kill()
+
+
+# -- 7. a clean stop ----------------------------------------------------------------------
+
+def test_clean_stop_leaves_no_process_and_no_shared_memory(tmp_path):
+    """Given a normal short run, quad_bringup exits 0, and no process of the run and no
+    shared-memory file it created is left; the bag holds every step."""
+    duration = 3.0
+    run = Run(tmp_path, domain(9), duration=duration)
+    try:
+        end = time.monotonic() + START_TIMEOUT
+        while run.p.poll() is None and time.monotonic() < end:
+            run.note()
+            time.sleep(0.2)
+        rc = run.wait()
+        assert rc == 0, run.text()
+        check_nothing_left(run)
+        assert check_complete_bag(run.bag) == int(round(duration / DT))
+        report('clean stop', exit=rc, shm_files_used=len(run.shm_used))
+    finally:
+        run.kill()

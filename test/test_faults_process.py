@@ -182,6 +182,15 @@ class Run:
         assert len(pids) == 1, (module, self.kids)
         return pids[0]
 
+    def signal_node(self, module, sig):
+        """Send sig to the node running module, wait for quad_bringup; return (exit code, wall
+        seconds from the signal to bringup's exit, bringup's output)."""
+        pid = self.node_pid(module)
+        t0 = time.monotonic()
+        os.kill(pid, sig)
+        rc = self.wait()
+        return rc, time.monotonic() - t0, self.text()
+
     def progress(self, topic='/odom'):
         """Return the messages of topic in the complete chunks of the live bag (0 if none)."""
         try:
@@ -331,12 +340,7 @@ def test_controller_killed_mid_flight_stops_the_run(tmp_path):
     run = Run(tmp_path, domain(0))
     try:
         seen = run.wait_under_way()
-        pid = run.node_pid('quad_bsmc.controller_node')
-        t_kill = time.monotonic()
-        os.kill(pid, signal.SIGKILL)
-        rc = run.wait()
-        t_stop = time.monotonic() - t_kill
-        text = run.text()
+        rc, t_stop, text = run.signal_node('quad_bsmc.controller_node', signal.SIGKILL)
         assert rc == 1, text
         assert 'quad_bringup: bsmc_controller was killed by SIGKILL; stopped every node' \
             in text
@@ -408,12 +412,7 @@ def test_recorder_sigterm_closes_its_bag_and_stops_the_run(tmp_path):
     run = Run(tmp_path, domain(3))
     try:
         seen = run.wait_under_way()
-        pid = run.node_pid('quad_sim.recorder_node')
-        t_sig = time.monotonic()
-        os.kill(pid, signal.SIGTERM)
-        rc = run.wait()
-        t_stop = time.monotonic() - t_sig
-        text = run.text()
+        rc, t_stop, text = run.signal_node('quad_sim.recorder_node', signal.SIGTERM)
         assert rc == 1, text
         assert ('quad_bringup: bag_recorder stopped on SIGTERM before the end of the run: '
                 'the run is no longer recorded; stopped every node') in text
@@ -438,12 +437,7 @@ def test_recorder_sigkill_loses_at_most_about_one_second(tmp_path):
     run = Run(tmp_path, domain(4))
     try:
         seen = run.wait_under_way()
-        pid = run.node_pid('quad_sim.recorder_node')
-        t_kill = time.monotonic()
-        os.kill(pid, signal.SIGKILL)
-        rc = run.wait()
-        t_stop = time.monotonic() - t_kill
-        text = run.text()
+        rc, t_stop, text = run.signal_node('quad_sim.recorder_node', signal.SIGKILL)
         assert rc == 1, text
         assert ('quad_bringup: bag_recorder was killed by SIGKILL: the run is no longer '
                 'recorded; stopped every node') in text

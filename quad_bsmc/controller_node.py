@@ -40,7 +40,7 @@ from quad_bsmc import control_core as cc
 from quad_bsmc.controllers import (check_consistency, CONTROLLER_NODE, CONTROLLER_SPECS,
                                    Controller, default_params)
 from quad_sim.config import ConfigError, PLANT_SPECS, validate, defaults
-from quad_sim.frames import odom_to_state, quat_to_euler
+from quad_sim.frames import N_ODOM, O_QUAT, odom_to_state, quat_to_euler
 from quad_sim.messages import FIELD_LIMIT, odom_array, odom_problem, reference_rows
 from quad_sim.ros_common import (cdr_odometry, cdr_trajectory_points, CdrTemplate, current_values,
                                  DATA_QOS, declare_specs, deserialize_checked, flush_publishers,
@@ -103,6 +103,19 @@ def _same_rows(a, b):
                                     for (ta, ra), (tb, rb) in zip(a, b))
 
 
+def _warm_up(params, dt):
+    """
+    Call the per-state kernels once on a throw-away controller: their first call loads or
+    compiles them (about 0.4 s), which in real time would leave the first states unanswered.
+    """
+    o = np.zeros(N_ODOM)
+    o[O_QUAT + 3] = 1.0   # identity quaternion (x, y, z, w)
+    meas = np.empty(12)
+    odom_to_state(o, meas)
+    quat_to_euler(0.0, 0.0, 0.0, 1.0, np.empty(3))
+    Controller(params, dt).update(0.0, meas, np.zeros(N_REF_CTRL))
+
+
 class ControllerNode(Node):
     """Thin node around quad_bsmc.controllers.Controller."""
 
@@ -114,6 +127,7 @@ class ControllerNode(Node):
         declare_specs(self, NODE_SPECS, vals, read_only=('plant.dt',))
         params = validate(NODE_SPECS, current_values(self, NODE_SPECS), 'parameters')
         self.dt = params.pop('plant.dt')
+        _warm_up(params, self.dt)
         self.ctrl = Controller(params, self.dt)
         self._pending = None
         self.add_on_set_parameters_callback(self._check_params)

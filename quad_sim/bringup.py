@@ -71,6 +71,9 @@ def parse_args(argv):
     ap.add_argument('--duration', type=float, help='simulated time [s]')
     ap.add_argument('--realtime', action='store_true',
                     help='pace the plant by the wall clock instead of lockstep')
+    ap.add_argument('--realtime-factor', type=float, default=1.0, metavar='F',
+                    help='with --realtime: simulated seconds per wall second (below 1 for '
+                    'a machine that cannot keep up)')
     ap.add_argument('--params-file', help='extra ROS parameter YAML for bsmc_controller '
                     '(e.g. quad_tune output)')
     ap.add_argument('--bag-dir', default='bags', help='folder in which the bag is created')
@@ -105,7 +108,8 @@ def build_run(args):
     for opt, val, lo, hi in (('--mass', args.mass, 0.05, 100.0),
                              ('--wind', args.wind, 0.0, 10.0),
                              ('--duration', args.duration, 1e-3, 1e6),
-                             ('--timeout', args.timeout, 0.01, 3600.0)):
+                             ('--timeout', args.timeout, 0.01, 3600.0),
+                             ('--realtime-factor', args.realtime_factor, 0.01, 100.0)):
         if val is not None and not (lo <= val <= hi):
             raise ConfigError(f'{opt}: {val!r} is outside [{lo:g}, {hi:g}]')
     scn = scn.with_(law=args.law, mass=args.mass, wind_scale=args.wind,
@@ -133,6 +137,7 @@ def build_run(args):
     plant_run = dict(veh, **plant)
     plant_run.update({
         'duration': scn.duration, 'lockstep': not args.realtime,
+        'realtime_factor': args.realtime_factor,
         'command_timeout': args.timeout, 'wait_subscribers': 2,
         'wind.scale': scn.wind_scale,
         'odom_delay': scn.odom_delay,

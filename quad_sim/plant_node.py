@@ -317,15 +317,34 @@ class PlantNode(Node):
         w = math.sqrt(self.vals['failsafe_thrust']) * self.vehicle.hover_speed()
         return np.full(4, w), 2
 
+    def warm_up(self):
+        """
+        Run the per-step kernels once on scratch copies (nothing published, the state
+        untouched): their first call loads or compiles them, which in real time would put
+        the wall clock ahead of the plant before step 0.
+        """
+        s = self.s.copy()
+        o = np.zeros(N_ODOM)
+        qm.diverged(s, self.vals['plant.diverge_angle'], self.vals['plant.diverge_position'])
+        state_to_odom(s, self.model, o)
+        if self.sensed:
+            sensors.delay_odom(self.dbuf.copy(), 0, o, o.copy())
+        wind_eval(self.wp, 0.0, np.zeros(6))
+        w = np.full(4, self.vehicle.hover_speed())
+        qm.applied_speeds(self.p, s, w, np.zeros(4))
+        qm.step(self.p, s, w, np.zeros(6), self.dt, self.vals['plant.substeps'])
+
     def run_realtime(self, executor):
         """Run paced by the wall clock, applying the latest fresh command (or the failsafe)."""
         period = self.dt / self.vals['realtime_factor']
+        self.warm_up()
         start = time.monotonic()
         self._last_cmd_wall = start
         phase = 0
         while self.n_steps is None or self.k < self.n_steps:
             self.publish_state()
             deadline = start + (self.k + 1) * period
+            executor.spin_once(timeout_sec=0.0)   # take what arrived, even when behind
             while True:
                 left = deadline - time.monotonic()
                 if left <= 0.0:

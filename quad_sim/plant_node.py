@@ -4,9 +4,10 @@ plant_sim: the quadrotor plant as a ROS 2 node.
 Lockstep (default): publish odom, /clock and the disturbance of step k (odom first: the
 controller's answer is what the step waits for, the others go out while it computes), wait for
 the rotor_cmd stamped with step k, publish the applied rotor speeds and integrate to step k+1.
-Real-time mode: paced by the wall clock, the latest command is applied while it is fresh
-(received at most failsafe_stale ago; whatever state it answers: a controller that falls
-behind flies on late answers). Failsafe when commands stop (or before the first one): hover
+Real-time mode: paced by the wall clock, the latest command is applied while it is fresh:
+received at most failsafe_stale ago (wall) and answering a state at most failsafe_stale old
+(simulated time; the answers a stalled controller gives to its backlog are counted as stale,
+not applied). Failsafe when commands stop (or before the first one): hover
 thrust on every rotor (m g, no torque) until failsafe_grace after the last command (after the
 start if none came), then sqrt(failsafe_thrust) x the hover speed on every rotor (a descent at
 failsafe_thrust m g); each phase is logged once and shows in rotor_speeds.
@@ -215,6 +216,9 @@ class PlantNode(Node):
                 self._cmd = w
             else:
                 self.stale += 1
+        elif (self.k * self.dt_ns - t) * 1e-9 > self.vals['failsafe_stale']:
+            self.stale += 1   # real time: the answer to a state that old is not applied
+            return
         self._last_cmd = w
         self._last_cmd_wall = time.monotonic()
 
@@ -392,7 +396,7 @@ def main(args=None):
         node.get_logger().info(
             f'done: {node.k} steps ({node.k * node.dt:.3f} s simulated) in {wall:.2f} s wall, '
             f'real-time factor {node.k * node.dt / max(wall, 1e-9):.2f}; refused commands '
-            f'{node.refused.count}')
+            f'{node.refused.count}, stale commands {node.stale}')
     except ConfigError as exc:
         print(f'plant_sim: {exc}', file=sys.stderr)
         code = 2

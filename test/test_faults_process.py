@@ -564,6 +564,11 @@ def test_realtime_failsafe_is_in_the_bag(tmp_path):
         assert (grace - stale) * 0.6 <= hold_s <= (grace - stale) * 1.2
         assert fs_s >= min(silent - grace - 0.3, (len(fs) - k_fs) * DT)
         assert f'descending at {RUN_DEFAULTS["failsafe_thrust"]:g} m g' in text
+        # after SIGCONT the controller's answers to its backlog are stale (not applied) until
+        # it has caught up; then the plant flies on its commands again
+        over = [float(m.group(1)) for m in re.finditer(r'failsafe over at t = ([0-9.]+) s',
+                                                      text)]
+        assert any(t > t_fs for t in over), text
         check_nothing_left(run)
     finally:
         if pid is not None:

@@ -421,17 +421,27 @@ class Graph:
                 + (f': {tail}' if tail else ''))
 
     def stop(self, names, timeout=STOP_TIMEOUT):
-        """SIGINT the named processes, wait, SIGKILL what is still there."""
+        """
+        SIGINT the named processes (and SIGCONT, so that one stopped by SIGSTOP handles it
+        now instead of waiting for the SIGKILL), wait, SIGKILL what is still there.
+        """
         names = [n for n in names if n in self.procs]
         for n in names:
             if self.poll(n) is None:
-                os.killpg(self.procs[n].pid, signal.SIGINT)
+                try:
+                    os.killpg(self.procs[n].pid, signal.SIGINT)
+                    os.killpg(self.procs[n].pid, signal.SIGCONT)
+                except ProcessLookupError:   # it exited meanwhile
+                    pass
         end = time.monotonic() + timeout
         for n in names:
             while self.poll(n) is None and time.monotonic() < end:
                 time.sleep(0.02)
             if self.poll(n) is None:
-                os.killpg(self.procs[n].pid, signal.SIGKILL)
+                try:
+                    os.killpg(self.procs[n].pid, signal.SIGKILL)
+                except ProcessLookupError:
+                    pass
                 while self.poll(n) is None:
                     time.sleep(0.01)
 

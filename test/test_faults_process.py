@@ -10,6 +10,7 @@ the fault, that no process of the run is left and that no Fast DDS shared-memory
 created is left in /dev/shm. Figures (time to stop, simulated time lost) are printed (-s).
 """
 
+import json
 import os
 import re
 import resource
@@ -38,7 +39,7 @@ DT = defaults(PLANT_SPECS, ('vehicle.yaml',), ('plant_sim',))['plant.dt']  # [s]
 FLIGHT_S = 8.0            # [s] simulated: long enough to be still flying at the injection
 UNDER_WAY_S = 1.0         # [s] simulated odometry in complete chunks before the injection
 START_TIMEOUT = 120.0     # [s] wall: start-up, discovery settle, first chunks
-STOP_TIMEOUT = 60.0       # [s] wall: quad_bringup exits after the fault (it allows 25 s per node)
+STOP_TIMEOUT = 60.0       # [s] wall: quad_bringup exits after the fault (it allows 15 s per node)
 STEP_TOPICS = ('/odom', '/rotor_cmd', '/rotor_speeds')
 PLANT_STOPPED = re.compile(r'\[plant_sim\]: stopped at t = ([0-9.]+) s')
 FAILSAFE = re.compile(r'\[plant_sim\]: failsafe at t = ([0-9.]+) s: no rotor_cmd for .* '
@@ -211,8 +212,12 @@ class Run:
         raise AssertionError(f'no {sim_s} s of {topic} within {timeout} s: {self.text()}')
 
     def wait(self, timeout=STOP_TIMEOUT):
-        """Wait for quad_bringup to exit; return its exit code."""
-        rc = self.p.wait(timeout=timeout)
+        """Wait for quad_bringup to exit, noting its nodes meanwhile; return its exit code."""
+        end = time.monotonic() + timeout
+        while self.p.poll() is None and time.monotonic() < end:
+            self.note()
+            time.sleep(0.1)
+        rc = self.p.wait(timeout=max(end - time.monotonic(), 0.1))
         for th in self._pumps:
             th.join(timeout=10.0)
         return rc
@@ -285,11 +290,13 @@ def metadata_counts(bag):
 CHUNK_SKEW_S = 0.1  # [s] how far apart the per-step topics may end in a bag cut at a chunk
 
 
-def check_steps(stamps, recovered=False):
+def check_steps(stamps, recovered=False, frozen_controller=False):
     """Check the per-step topics: every step from 0 on once, and the counts of a cut
     anywhere in a step (odom of step k, then rotor_cmd k, then rotor_speeds k) or, in a bag
     recovered up to its last complete chunk, ends within CHUNK_SKEW_S (the recorder takes the
-    topics in bursts); return the number of applied steps."""
+    topics in bursts); return the number of applied steps. A controller frozen (SIGSTOP)
+    right after its last command reached the plant may never deliver it to the recorder: one
+    rotor_cmd fewer is then allowed."""
     n = len(stamps['/rotor_speeds'])
     counts = {t: len(v) for t, v in stamps.items()}
     for topic in STEP_TOPICS:
@@ -298,11 +305,11 @@ def check_steps(stamps, recovered=False):
     if recovered:
         assert max(counts.values()) - min(counts.values()) <= CHUNK_SKEW_S / DT, counts
     else:
-        assert n <= counts['/rotor_cmd'] <= counts['/odom'] <= n + 1, counts
+        assert n - frozen_controller <= counts['/rotor_cmd'] <= counts['/odom'] <= n + 1, counts
     return n
 
 
-def check_complete_bag(bag, recovered=False):
+def check_complete_bag(bag, recovered=False, frozen_controller=False):
     """A closed (or recovered) bag: metadata.yaml, rosbags reads every message, the counts
     agree with metadata.yaml, the per-step topics are whole; return the number of applied
     steps."""
@@ -311,7 +318,7 @@ def check_complete_bag(bag, recovered=False):
     declared = metadata_counts(bag)
     assert {t: c for t, c in declared.items() if c} == counted
     assert {t: c for t, c in meta.items() if c} == counted
-    return check_steps(stamps, recovered)
+    return check_steps(stamps, recovered, frozen_controller)
 
 
 def check_nothing_left(run):
@@ -399,6 +406,76 @@ def test_signal_to_bringup_closes_the_bag(tmp_path, sig):
         assert plant_stopped_at(run) == pytest.approx(n * DT, abs=1e-9)
         report(f'quad_bringup {name}', exit=rc, stop_wall_s=round(t_stop, 2),
                steps_in_bag=n)
+    finally:
+        run.kill()
+
+
+def test_controller_silent_in_lockstep_plant_names_it(tmp_path):
+    """Given a lockstep flight under way, when bsmc_controller stops answering but stays
+    alive (SIGSTOP), then after --timeout plant_sim says which node is silent and exits 3,
+    quad_bringup reports that with the plant's line, stops every node (the stopped one too)
+    and exits 1; the bag is closed and holds every step up to the silence."""
+    timeout = 1.0  # [s] wall
+    run = Run(tmp_path, domain(10), '--timeout', str(timeout))
+    pid = None
+    try:
+        run.wait_under_way()
+        pid = run.node_pid('quad_bsmc.controller_node')
+        t0 = time.monotonic()
+        os.kill(pid, signal.SIGSTOP)
+        rc = run.wait()
+        t_stop = time.monotonic() - t0
+        text = run.text()
+        assert rc == 1, text
+        line = [ln for ln in run.err if ln.startswith('quad_bringup: plant_sim exited')]
+        assert len(line) == 1, text
+        assert re.fullmatch(r'quad_bringup: plant_sim exited with code 3 \(a peer went silent\): '
+                            r'no rotor_cmd for t = [0-9.]+ s within 1 s: silent node: '
+                            r'bsmc_controller; stopped every node', line[0]), line[0]
+        assert 'Traceback' not in text
+        check_nothing_left(run)
+        n = check_complete_bag(run.bag, frozen_controller=True)
+        t_silent = float(re.search(r'no rotor_cmd for t = ([0-9.]+) s', line[0]).group(1))
+        assert n * DT == pytest.approx(t_silent, abs=1e-9)   # every step before the silence
+        report('controller silent (lockstep)', exit=rc, stop_wall_s=round(t_stop, 2),
+               silent_at_s=t_silent, steps_in_bag=n)
+    finally:
+        if pid is not None:
+            try:
+                os.kill(pid, signal.SIGCONT)
+            except OSError:
+                pass
+        run.kill()
+
+
+def test_divergence_through_the_graph_is_reported_and_marked(tmp_path):
+    """Given a scenario that diverges (BSMC with a 40 ms odometry delay), quad_bringup says
+    'diverged at t = ...' and exits 4; the bag is closed, rosbags reads it up to that time,
+    run_info.yaml and quad_analyze --json mark the run as diverged at the same time."""
+    from quad_sim.scenarios import get_scenario
+    assert get_scenario('delay40_bsmc').odom_delay > 0
+    run = Run(tmp_path, domain(11), '--scenario', 'delay40_bsmc', duration=2.0)
+    try:
+        rc = run.wait()
+        text = run.text()
+        assert rc == bringup.EXIT_DIVERGED, text
+        m = re.search(r'quad_bringup: diverged at t = ([0-9.]+) s', text)
+        assert m, text
+        t_div = float(m.group(1))
+        assert 0.0 < t_div < 2.0
+        check_nothing_left(run)
+        n = check_complete_bag(run.bag)
+        assert n * DT == pytest.approx(t_div, abs=1e-9)   # every step before the divergence
+        with open(os.path.join(run.bag, 'run_info.yaml'), encoding='utf-8') as f:
+            info = yaml.safe_load(f)
+        assert info['diverged'] is True and info['diverged_at'] == pytest.approx(t_div)
+        res = subprocess.run([sys.executable, '-m', 'quad_bsmc.analyze_cli', run.bag,
+                              '--json'], capture_output=True, text=True, timeout=300,
+                             env=run.env)
+        assert res.returncode == 0, res.stderr
+        doc = json.loads(res.stdout)
+        assert doc['diverged'] is True and doc['diverged_at'] == pytest.approx(t_div)
+        report('divergence', exit=rc, diverged_at_s=t_div, steps_in_bag=n)
     finally:
         run.kill()
 

@@ -137,6 +137,7 @@ class ControllerNode(Node):
         # states waiting for their reference point (late reference: replay, real time)
         self.pending_odom = collections.deque(maxlen=PENDING_MAX)
         self.refused_odom = Throttle()
+        self.dropped_odom = Throttle()   # states pushed out of a full pending queue
         self.refused_ref = Throttle()
         # (first, last) point times [ns] of refused references: their steps fly on a hold
         self._refused_spans = collections.deque(maxlen=REFUSED_SPANS_MAX)
@@ -273,9 +274,10 @@ class ControllerNode(Node):
             if not self.pending_odom and self._answerable(t):
                 self._step(t, meas)
             else:
-                if len(self.pending_odom) == PENDING_MAX and self.refused_odom.hit():
+                if len(self.pending_odom) == PENDING_MAX and self.dropped_odom.hit():
                     self.get_logger().warning(
-                        f'{PENDING_MAX} states wait for their reference: dropping the oldest')
+                        f'{PENDING_MAX} states wait for their reference: dropping the oldest; '
+                        f'{self.dropped_odom.count} dropped so far')
                 self.pending_odom.append((t, meas))
         self.sim_time.set(t)  # after the answer: it is what the plant waits for
 
@@ -373,7 +375,8 @@ def main(args=None):
             node.get_logger().info(
                 f'stopped after {node.steps} steps; refused odom {node.refused_odom.count}, '
                 f'refused reference {node.refused_ref.count}, steps on a held reference '
-                f'{node.held_ref.count}, held commands {node.fallbacks}')
+                f'{node.held_ref.count}, held commands {node.fallbacks}, states dropped '
+                f'unanswered {node.dropped_odom.count}')
             node.destroy_node()
         rclpy.try_shutdown()
     return code

@@ -217,6 +217,32 @@ def check_bag_folder(folder, duration, statvfs=os.statvfs):
             f', {config_path(RECORDING_CONFIG)})')
 
 
+def _shm_files(pid):
+    """
+    Return (mapped, open): the names of the files under SHM_DIR a process maps and those it
+    holds open (what of /proc/PID it could read; empty sets for a process that is gone).
+    """
+    prefix = SHM_DIR + '/'
+    mapped, held = set(), set()
+    try:
+        with open(f'/proc/{pid}/maps', encoding='utf-8', errors='replace') as f:
+            for line in f:
+                i = line.find(prefix)
+                if i >= 0:
+                    mapped.add(line[i + len(prefix):].split()[0])
+        fds = os.listdir(f'/proc/{pid}/fd')
+    except OSError:
+        return mapped, held
+    for fd in fds:
+        try:
+            target = os.readlink(f'/proc/{pid}/fd/{fd}')
+        except OSError:
+            continue
+        if target.startswith(prefix):
+            held.add(target[len(prefix):])
+    return mapped, held
+
+
 def shm_of(pid):
     """
     Return the names of the Fast DDS shared-memory files under SHM_DIR a process uses: the
@@ -226,24 +252,9 @@ def shm_of(pid):
     A process killed by a signal removes none of them, and the ports of the others it had
     open are not removed by their owners either; bringup does (remove_orphan_shm).
     """
-    out = set()
-    prefix = SHM_DIR + '/'
-    try:
-        with open(f'/proc/{pid}/maps', encoding='utf-8', errors='replace') as f:
-            for line in f:
-                i = line.find(prefix + 'fastrtps_')
-                if i >= 0:
-                    out.add(line[i + len(prefix):].split()[0])
-        fds = os.listdir(f'/proc/{pid}/fd')
-    except OSError:
-        return out
-    for fd in fds:
-        try:
-            folder, name = os.path.split(os.readlink(f'/proc/{pid}/fd/{fd}'))
-        except OSError:
-            continue
-        if folder == SHM_DIR and name.startswith('fastrtps_') and name.endswith('_el'):
-            out.add(name[:-len('_el')])
+    mapped, held = _shm_files(pid)
+    out = {n for n in mapped if n.startswith('fastrtps_')}
+    out |= {n[:-len('_el')] for n in held if n.startswith('fastrtps_') and n.endswith('_el')}
     return _with_companions(out)
 
 
@@ -263,22 +274,10 @@ def shm_in_use():
     """Return the names of the files under SHM_DIR that a live process maps or holds open,
     with their companions (_with_companions)."""
     used = set()
-    prefix = SHM_DIR + '/'
     for pid in os.listdir('/proc'):
-        if not pid.isdigit():
-            continue
-        try:
-            with open(f'/proc/{pid}/maps', encoding='utf-8', errors='replace') as f:
-                for line in f:
-                    i = line.find(prefix)
-                    if i >= 0:
-                        used.add(line[i + len(prefix):].split()[0])
-            for fd in os.listdir(f'/proc/{pid}/fd'):
-                target = os.readlink(f'/proc/{pid}/fd/{fd}')
-                if target.startswith(prefix):
-                    used.add(target[len(prefix):])
-        except OSError:
-            continue
+        if pid.isdigit():
+            mapped, held = _shm_files(pid)
+            used |= mapped | held
     return _with_companions(used)
 
 

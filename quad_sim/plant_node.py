@@ -90,8 +90,6 @@ RUN_SPECS = (
     ParamSpec('odom_delay', 'float', 'transport delay of odom (rounded to whole steps)', 's',
               0.0, 1.0),
 )
-SENSOR_PARAMS = ('odom_noise.pos_std', 'odom_noise.att_std', 'odom_noise.vel_std',
-                 'odom_noise.rate_std', 'odom_noise.seed', 'odom_delay')
 RUN_DEFAULTS = {'duration': 0.0, 'lockstep': True, 'realtime_factor': 1.0,
                 'command_timeout': 5.0, 'failsafe_stale': 0.05, 'failsafe_grace': 0.5,
                 'failsafe_thrust': 0.9,

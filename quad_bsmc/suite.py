@@ -29,6 +29,7 @@ import numpy as np
 
 from quad_bsmc import control_core as cc
 from quad_bsmc import metrics
+from quad_sim.cli import EXIT_DIVERGED, EXIT_OK
 from quad_sim.config import ConfigError, defaults, nest, PLANT_SPECS, validate, VEHICLE_SPECS
 from quad_sim.scenarios import load_suite
 
@@ -198,7 +199,7 @@ def run_graph(item, bag_root, duration=None, domain_id=None, timeout=5.0):
     scn, node_params = bringup.build_run(args)
     bag_path = os.path.abspath(os.path.join(bag_root, name))
     code, message, info = bringup.run_graph(args, scn, node_params, bag_path)
-    if code not in (0, 4) or not os.path.isdir(bag_path):
+    if code not in (EXIT_OK, EXIT_DIVERGED) or not os.path.isdir(bag_path):
         raise RuntimeError(f'{item.label}: graph run failed (exit {code}): {message}')
     run = load_run(bag_path)
     v = dict(run.vehicle)

@@ -27,7 +27,8 @@ import time
 
 import yaml
 
-from quad_sim.cli import EXIT_FAIL, EXIT_OK, EXIT_USAGE, signal_name, UsageError, UsageParser
+from quad_sim.cli import (EXIT_DIVERGED, EXIT_FAIL, EXIT_OK, EXIT_SILENT, EXIT_USAGE, signal_name,
+                          UsageError, UsageParser)
 from quad_sim.config import (config_path, ConfigError, defaults, load_yaml, nest, ParamSpec,
                              PLANT_SPECS, validate, VEHICLE_SPECS)
 
@@ -38,8 +39,8 @@ MODULES = {
     'trajectory_generator': 'quad_sim.trajectory_node',
     'bag_recorder': 'quad_sim.recorder_node',
 }
-EXIT_MEANING = {2: 'bad parameters', 3: 'a peer went silent', 4: 'the vehicle diverged'}
-EXIT_DIVERGED = 4
+EXIT_MEANING = {EXIT_USAGE: 'bad parameters', EXIT_SILENT: 'a peer went silent',
+                EXIT_DIVERGED: 'the vehicle diverged'}
 EXIT_SIGNAL_BASE = 128  # stopped by signal N: exit 128 + N (the shell's convention)
 POLL_PERIOD = 0.05      # [s] wall time between checks of the processes
 RECORDER_START_TIMEOUT = 30.0  # [s] wall time for bag_recorder to open its bag

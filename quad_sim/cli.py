@@ -1,13 +1,15 @@
 """
 Command-line conventions shared by the package's executables (no rclpy).
 
-Exit codes: 0 success, 1 other failure, 2 bad usage or bad input (one line, no traceback).
+Exit codes: 0 success, 1 other failure, 2 bad usage or bad input (one line, no traceback);
+plant_sim also 3 a peer went silent (lockstep timeout) and 4 the vehicle diverged.
 """
 
 import argparse
 import signal
 
 EXIT_OK, EXIT_FAIL, EXIT_USAGE = 0, 1, 2
+EXIT_SILENT, EXIT_DIVERGED = 3, 4
 
 
 class UsageError(Exception):

@@ -40,6 +40,7 @@ from sensor_msgs.msg import JointState
 
 from quad_sim import model as qm
 from quad_sim import sensors
+from quad_sim.cli import EXIT_DIVERGED, EXIT_SILENT, EXIT_USAGE
 from quad_sim.config import (ConfigError, defaults, load_yaml, config_path, ParamSpec,
                              PLANT_SPECS, validate, VEHICLE_SPECS)
 from quad_sim.disturbances import wind_array, wind_eval
@@ -397,14 +398,14 @@ def main(args=None):
             f'{node.refused.count}, stale commands {node.stale}')
     except ConfigError as exc:
         print(f'plant_sim: {exc}', file=sys.stderr)
-        code = 2
+        code = EXIT_USAGE
     except PeerSilent as exc:
         print(f'plant_sim: {exc}', file=sys.stderr)
-        code = 3
+        code = EXIT_SILENT
     except Diverged as exc:
         print(f'plant_sim: {exc}', file=sys.stderr)
         node.flush()
-        code = 4
+        code = EXIT_DIVERGED
     except Stopped:
         node.flush()
         node.get_logger().info(f'stopped at t = {node.k * node.dt:.3f} s')

@@ -27,7 +27,7 @@ from rclpy.serialization import deserialize_message
 from std_msgs.msg import Float64MultiArray
 
 from quad_sim.bag import BagError, BagWriter
-from quad_sim.cli import signal_name
+from quad_sim.cli import EXIT_FAIL, EXIT_USAGE, signal_name
 from quad_sim.config import ConfigError, ParamSpec, validate
 from quad_sim.ros_common import (cdr_float64_array_first, current_values, DATA_QOS,
                                  declare_specs, init_ros, LATCHED_QOS, make_executor, SimTime,
@@ -195,7 +195,7 @@ def main(args=None):
                 node.drain(executor)
     except (ConfigError, BagError) as exc:
         print(f'bag_recorder: {exc}', file=sys.stderr, flush=True)
-        code = 2 if node is None else 1
+        code = EXIT_USAGE if node is None else EXIT_FAIL
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     finally:
@@ -206,14 +206,14 @@ def main(args=None):
                 except BagError:
                     pass
                 print(node.write_failure(), file=sys.stderr, flush=True)
-                code = 1
+                code = EXIT_FAIL
             else:
                 try:
                     node.writer.close()
                 except BagError as exc:
                     print(f'bag_recorder: closing the bag failed: {exc}', file=sys.stderr,
                           flush=True)
-                    code = 1
+                    code = EXIT_FAIL
                 else:
                     print(f'bag_recorder: wrote {sum(node.writer.counts.values())} messages '
                           f'to {node.bag_path}', flush=True)

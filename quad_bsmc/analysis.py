@@ -314,14 +314,9 @@ def load_run(bag, progress=None, decode_progress=None):
 
 def run_metrics(run, step_axes=()):
     """Return the metrics dict of RunData (quad_analyze --json keys)."""
-    v = run.vehicle
-    scales = metrics.chattering_scales(v['vehicle.mass'], v['vehicle.g'],
-                                       v['vehicle.arm_length'], v['vehicle.k_thrust'],
-                                       v['vehicle.b_drag'], v['vehicle.omega_max'])
-    res = metrics.compute(run.t, run.state, run.ref, run.att_ref,
-                          metrics.remix(run.rotor_speeds, v), run.rotor_speeds, run.saturated,
-                          run.dt, scales, diverged=bool(run.info.get('diverged', False)),
-                          step_axes=step_axes)
+    res = metrics.compute_on_vehicle(run.vehicle, run.t, run.state, run.ref, run.att_ref,
+                                     run.rotor_speeds, run.saturated, run.dt,
+                                     bool(run.info.get('diverged', False)), step_axes)
     if run.info.get('diverged_at') is not None:
         res['diverged_at'] = run.info['diverged_at']
     return res

@@ -138,6 +138,25 @@ def chattering_scales(mass, g, arm, k, b, omega_max):
     return (mass * g, arm * k * w2, arm * k * w2, 2.0 * b * w2)
 
 
+def vehicle_scales(vehicle):
+    """Return chattering_scales() of a dict of 'vehicle.*' parameters."""
+    return chattering_scales(vehicle['vehicle.mass'], vehicle['vehicle.g'],
+                             vehicle['vehicle.arm_length'], vehicle['vehicle.k_thrust'],
+                             vehicle['vehicle.b_drag'], vehicle['vehicle.omega_max'])
+
+
+def compute_on_vehicle(vehicle, t, state, ref, att_ref, rotor_speeds, saturated, dt, diverged,
+                       step_axes=()):
+    """
+    Return compute() of a run of the vehicle (dict of 'vehicle.*' parameters, mass the run's
+    mass): the applied U1..U4 are re-mixed from the rotor speeds [rad/s] (N, 4) and the
+    chattering is normalised by vehicle_scales().
+    """
+    return compute(t, state, ref, att_ref, remix(rotor_speeds, vehicle), rotor_speeds,
+                   saturated, dt, vehicle_scales(vehicle), diverged=diverged,
+                   step_axes=step_axes)
+
+
 def from_log(log, vehicle, step_axes=()):
     """
     Return the metrics of an in-process closed_loop.Log.
@@ -149,16 +168,13 @@ def from_log(log, vehicle, step_axes=()):
     :param vehicle: dict of 'vehicle.*' parameters (mass is the run's mass)
     """
     from quad_bsmc import control_core as cc
-    scales = chattering_scales(vehicle['vehicle.mass'], vehicle['vehicle.g'],
-                               vehicle['vehicle.arm_length'], vehicle['vehicle.k_thrust'],
-                               vehicle['vehicle.b_drag'], vehicle['vehicle.omega_max'])
-    u_applied = remix(log.rotor_speeds, vehicle)
     state = getattr(log, 'truth', None)
     if state is None:
         state = log.meas
-    return compute(log.t, state, log.ref, log.out[:, [cc.O_PHID, cc.O_THETAD]], u_applied,
-                   log.rotor_speeds, log.out[:, cc.O_SAT], log.dt, scales,
-                   diverged=log.diverged_at is not None, step_axes=step_axes)
+    return compute_on_vehicle(vehicle, log.t, state, log.ref,
+                              log.out[:, [cc.O_PHID, cc.O_THETAD]], log.rotor_speeds,
+                              log.out[:, cc.O_SAT], log.dt, log.diverged_at is not None,
+                              step_axes)
 
 
 def remix(rotor_speeds, vehicle):

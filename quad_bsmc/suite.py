@@ -225,13 +225,10 @@ def record_metrics(rec, scn):
     rotor commands stayed finite and inside [0, omega_max], and 'bounded' (see bounded()).
     """
     v = rec.vehicle
-    scales = metrics.chattering_scales(v['vehicle.mass'], v['vehicle.g'],
-                                       v['vehicle.arm_length'], v['vehicle.k_thrust'],
-                                       v['vehicle.b_drag'], v['vehicle.omega_max'])
-    m = metrics.compute(rec.t, rec.state, rec.ref, rec.att_ref,
-                        metrics.remix(rec.rotor_speeds, v), rec.rotor_speeds, rec.saturated,
-                        rec.dt, scales, diverged=rec.diverged_at is not None,
-                        step_axes=step_axes_of(scn))
+    scales = metrics.vehicle_scales(v)
+    m = metrics.compute_on_vehicle(v, rec.t, rec.state, rec.ref, rec.att_ref,
+                                   rec.rotor_speeds, rec.saturated, rec.dt,
+                                   rec.diverged_at is not None, step_axes_of(scn))
     wmax = v['vehicle.omega_max']
     m['rotor_tv'], m['rotor_tv_each'] = metrics.rotor_tv(rec.t, rec.rotor_speeds, rec.dt, wmax)
     if len(rec.t):

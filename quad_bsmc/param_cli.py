@@ -27,7 +27,8 @@ import time
 import uuid
 
 import yaml
-from quad_sim.cli import EXIT_FAIL, EXIT_OK, EXIT_USAGE, UsageError, UsageParser
+from quad_sim.cli import (EXIT_FAIL, EXIT_OK, EXIT_USAGE, split_ros_args, UsageError,
+                          UsageParser)
 
 _NODE_RE = re.compile(r'^(/[A-Za-z_][A-Za-z0-9_]*)+$')
 # ParameterType constants (rcl_interfaces/msg/ParameterType), without importing it here
@@ -549,11 +550,7 @@ def run(args, ros_args=(), out=None):
 
 def main(argv=None):
     """Run quad_param."""
-    argv = list(sys.argv[1:] if argv is None else argv)
-    ros_args = []
-    if '--ros-args' in argv:
-        i = argv.index('--ros-args')
-        argv, ros_args = argv[:i], argv[i:]
+    argv, ros_args = split_ros_args(sys.argv[1:] if argv is None else argv)
     args = parse_args(argv)
     try:
         return run(args, ros_args)

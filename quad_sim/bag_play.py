@@ -19,7 +19,8 @@ import math
 import os
 import sys
 import time
-from quad_sim.cli import EXIT_FAIL, EXIT_OK, EXIT_USAGE, UsageError, UsageParser
+from quad_sim.cli import (EXIT_FAIL, EXIT_OK, EXIT_USAGE, split_ros_args, UsageError,
+                          UsageParser)
 
 CLOCK = '/clock'
 NOT_BY_DEFAULT = (CLOCK, '/parameter_events', '/rosout')
@@ -345,11 +346,7 @@ def open_bag(args):
 
 def main(argv=None):
     """Run quad_bag_play."""
-    argv = list(sys.argv[1:] if argv is None else argv)
-    ros_args = []
-    if '--ros-args' in argv:
-        i = argv.index('--ros-args')
-        argv, ros_args = argv[:i], argv[i:]
+    argv, ros_args = split_ros_args(sys.argv[1:] if argv is None else argv)
     args = parse_args(argv)
 
     def log(text):

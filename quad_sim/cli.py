@@ -56,3 +56,12 @@ def signal_name(signum):
         return signal.Signals(signum).name
     except ValueError:
         return f'signal {signum}'
+
+
+def split_ros_args(argv):
+    """Return (our arguments, ['--ros-args', ...] or []) of a command line."""
+    argv = list(argv)
+    if '--ros-args' in argv:
+        i = argv.index('--ros-args')
+        return argv[:i], argv[i:]
+    return argv, []

@@ -70,6 +70,18 @@ def _title(fig, runs, what):
     fig.suptitle(f'{what}: {names}' if names else what, fontsize=10)
 
 
+def _finish(fig, axes, runs, ylabels, what):
+    """Label, grid and mark the events on stacked time axes, add the legend and title."""
+    for j, ax in enumerate(axes):
+        ax.set_ylabel(ylabels[j])
+        ax.grid(True, alpha=0.3)
+        _events(ax, runs, label=j == 0)
+    axes[0].legend(fontsize=7, loc='lower right')
+    axes[-1].set_xlabel('t [s]')
+    _title(fig, runs, what)
+    return fig
+
+
 def figure_position(runs):
     """Return the figure of x, y, z [m] against their references over time."""
     plt = _plt()
@@ -78,14 +90,8 @@ def figure_position(runs):
         for j, ax in enumerate(axes):
             ax.plot(run.t, run.ref[:, j], **_style(label, 'reference', i))
             ax.plot(run.t, run.state[:, j], **_style(label, 'actual', i))
-    for j, ax in enumerate(axes):
-        ax.set_ylabel(f'{_AXIS[j]} [m]')
-        ax.grid(True, alpha=0.3)
-        _events(ax, runs, label=j == 0)
-    axes[0].legend(fontsize=7, loc='lower right')
-    axes[-1].set_xlabel('t [s]')
-    _title(fig, runs, 'position (ENU) against the reference')
-    return fig
+    return _finish(fig, axes, runs, [f'{a} [m]' for a in _AXIS],
+                   'position (ENU) against the reference')
 
 
 def figure_attitude(runs):
@@ -98,14 +104,8 @@ def figure_attitude(runs):
         for j, ax in enumerate(axes):
             ax.plot(run.t, desired[j], **_style(label, 'commanded', i))
             ax.plot(run.t, run.state[:, 6 + j], **_style(label, 'actual', i))
-    for j, ax in enumerate(axes):
-        ax.set_ylabel(f'{names[j]} [rad]')
-        ax.grid(True, alpha=0.3)
-        _events(ax, runs, label=j == 0)
-    axes[0].legend(fontsize=7, loc='lower right')
-    axes[-1].set_xlabel('t [s]')
-    _title(fig, runs, 'attitude (ZYX Euler) against the commanded angles')
-    return fig
+    return _finish(fig, axes, runs, [f'{n} [rad]' for n in names],
+                   'attitude (ZYX Euler) against the commanded angles')
 
 
 def figure_inputs(runs):
@@ -120,14 +120,8 @@ def figure_inputs(runs):
             if np.isfinite(desired[:, j]).any():
                 ax.plot(run.t, desired[:, j], **_style(label, 'desired', i))
             ax.plot(run.t, applied[:, j], **_style(label, 'applied', i))
-    for j, ax in enumerate(axes):
-        ax.set_ylabel(units[j])
-        ax.grid(True, alpha=0.3)
-        _events(ax, runs, label=j == 0)
-    axes[0].legend(fontsize=7, loc='lower right')
-    axes[-1].set_xlabel('t [s]')
-    _title(fig, runs, 'inputs: desired by the law, applied (re-mixed from rotor speeds)')
-    return fig
+    return _finish(fig, axes, runs, units,
+                   'inputs: desired by the law, applied (re-mixed from rotor speeds)')
 
 
 def figure_rotor_speeds(runs):
@@ -141,14 +135,8 @@ def figure_rotor_speeds(runs):
         if wmax:
             for ax in axes:
                 ax.axhline(wmax, color=COLORS[i % len(COLORS)], lw=0.8, ls='-.', alpha=0.6)
-    for j, ax in enumerate(axes):
-        ax.set_ylabel(f'rotor {j + 1} [rad/s]')
-        ax.grid(True, alpha=0.3)
-        _events(ax, runs, label=j == 0)
-    axes[0].legend(fontsize=7, loc='lower right')
-    axes[-1].set_xlabel('t [s]')
-    _title(fig, runs, 'rotor speeds (dash-dot: omega_max)')
-    return fig
+    return _finish(fig, axes, runs, [f'rotor {j + 1} [rad/s]' for j in range(4)],
+                   'rotor speeds (dash-dot: omega_max)')
 
 
 def figure_path3d(runs):

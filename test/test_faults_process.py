@@ -417,7 +417,6 @@ def test_controller_silent_in_lockstep_plant_names_it(tmp_path):
     and exits 1; the bag is closed and holds every step up to the silence."""
     timeout = 1.0  # [s] wall
     run = Run(tmp_path, domain(10), '--timeout', str(timeout))
-    pid = None
     try:
         run.wait_under_way()
         pid = run.node_pid('quad_bsmc.controller_node')
@@ -440,12 +439,7 @@ def test_controller_silent_in_lockstep_plant_names_it(tmp_path):
         report('controller silent (lockstep)', exit=rc, stop_wall_s=round(t_stop, 2),
                silent_at_s=t_silent, steps_in_bag=n)
     finally:
-        if pid is not None:
-            try:
-                os.kill(pid, signal.SIGCONT)
-            except OSError:
-                pass
-        run.kill()
+        run.kill()   # SIGCONT, then SIGKILL, to every process of the run
 
 
 def test_divergence_through_the_graph_is_reported_and_marked(tmp_path):
@@ -598,7 +592,6 @@ def test_realtime_failsafe_is_in_the_bag(tmp_path):
                QUAD_BSMC_CONFIG_DIR=config_with_scenario(tmp_path, 'gentle', GENTLE))
     run = Run(tmp_path, domain(5), '--realtime', '--scenario', 'gentle', duration=6.0,
               env=env)
-    pid = None
     try:
         run.wait_under_way(topic='/rotor_cmd')  # the controller answers (kernels compiled)
         pid = run.node_pid('quad_bsmc.controller_node')
@@ -648,12 +641,7 @@ def test_realtime_failsafe_is_in_the_bag(tmp_path):
         assert any(t > t_fs for t in over), text
         check_nothing_left(run)
     finally:
-        if pid is not None:
-            try:
-                os.kill(pid, signal.SIGCONT)
-            except OSError:
-                pass
-        run.kill()
+        run.kill()   # SIGCONT, then SIGKILL, to every process of the run
 
 
 # -- 6. the bag folder: unwritable, too small, a write failing mid-run --------------------

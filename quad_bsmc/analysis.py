@@ -178,12 +178,14 @@ def _collect_fast(reader, topics, steps, tick):
                 if tr is not None:
                     steps.reference_point(t0 + tf, tr, vel, acc, e)
     if events:
-        for _, _, msg in reader.decode(events):
-            _add_events(steps, msg)
+        for _, log_ns, msg in reader.decode(events):
+            _add_events(steps, log_ns, msg)
 
 
-def _add_events(steps, msg):
-    ts = (msg.stamp.sec * 1_000_000_000 + msg.stamp.nanosec) * 1e-9
+def _add_events(steps, log_ns, msg):
+    # at its log time, the simulation time the recorder received it (quad_sim.log_time): the
+    # event's own stamp is the publishing node's clock, wall time for a tool without sim time
+    ts = log_ns * 1e-9
     for p in msg.changed_parameters:
         steps.events.append((ts, msg.node, p.name, _param_value(p.value)))
 
@@ -198,7 +200,7 @@ def _collect_generic(reader, topics, steps, tick):
         items = reader.decode(topics)
     o = np.empty(13)
     e = np.empty(3)
-    for i, (topic, _, msg) in enumerate(items):
+    for i, (topic, log_ns, msg) in enumerate(items):
         tick(i)
         name = topic.rsplit('/', 1)[-1]
         if name in ('odom', 'ground_truth'):
@@ -239,7 +241,7 @@ def _collect_generic(reader, topics, steps, tick):
                 steps.reference_point(t0 + tf.sec * 1_000_000_000 + tf.nanosec,
                                       (a.x, a.y, a.z, b.x, b.y, b.z, b.w), vel, acc, e)
         elif name == 'parameter_events':
-            _add_events(steps, msg)
+            _add_events(steps, log_ns, msg)
 
 
 def load_run(bag, progress=None, decode_progress=None):
@@ -248,8 +250,8 @@ def load_run(bag, progress=None, decode_progress=None):
 
     The messages are read straight from their CDR bytes (quad_bsmc.cdr_fast); a bag in
     another form (other types or encoding) is decoded in full instead, with the same result.
-    Parameter changes (changed_parameters of /parameter_events, stamped with the node's
-    clock, i.e. simulation time under use_sim_time) become RunData.param_events, a list of
+    Parameter changes (changed_parameters of /parameter_events, at their log time: the
+    simulation time the recorder received them) become RunData.param_events, a list of
     (t [s], node, parameter name, new value).
 
     :param bag: bag directory or .mcap file

@@ -23,7 +23,8 @@ import sys
 import tempfile
 
 import numpy as np
-from quad_sim.cli import EXIT_FAIL, EXIT_OK, EXIT_USAGE, json_text, UsageError, UsageParser
+from quad_sim.cli import (about, EXIT_FAIL, EXIT_OK, EXIT_USAGE, json_text, UsageError,
+                          UsageParser)
 
 AXES = ('x', 'y', 'z', 'phi', 'theta', 'psi', 'total')
 PROGRESS_MIN_BYTES = 8 << 20     # show progress from this bag size on (about 15 s of run)
@@ -119,9 +120,10 @@ def analyse(bag, progress=True, notes=None):
     try:
         run = load_run(bag, progress=prog.scan, decode_progress=prog.decode)
     except BagError as exc:
-        raise UsageError(f'{bag}: cannot read the bag: {exc}') from None
+        why = about(bag, exc)[len(bag) + 2:]   # the reader's error may name the bag already
+        raise UsageError(f'{bag}: cannot read the bag: {why}') from None
     except (ValueError, ConfigError) as exc:
-        raise UsageError(f'{bag}: {exc}') from None
+        raise UsageError(about(bag, exc)) from None
     finally:
         prog.close()
     if run.warning:

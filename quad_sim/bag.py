@@ -38,6 +38,8 @@ from mcap.writer import LIBRARY_IDENTIFIER as _MCAP_LIBRARY
 from mcap.writer import Writer as _McapWriter
 import yaml
 
+from quad_sim.log_time import check_span as _check_span
+
 try:
     import zstandard
 except ImportError:  # pragma: no cover - zstandard is a dependency of the package
@@ -451,7 +453,7 @@ def write_metadata(bag_dir, custom_data=None) -> dict:
     :raises BagError: if the directory holds no readable, complete .mcap file
     """
     bag_dir = os.fspath(bag_dir)
-    reader = BagReader(bag_dir, recover=False, _files=_glob_mcap(bag_dir))
+    reader = BagReader(bag_dir, recover=False, check_span=False, _files=_glob_mcap(bag_dir))
     metadata = _metadata_dict(reader._file_infos(), reader._topic_infos(), custom_data)
     _write_metadata_file(bag_dir, metadata)
     return metadata
@@ -957,6 +959,7 @@ class _FileScan:
     channels: dict = dataclasses.field(default_factory=dict)
     segments: list = dataclasses.field(default_factory=list)
     counts: dict = dataclasses.field(default_factory=dict)
+    spans: dict = dataclasses.field(default_factory=dict)  # channel -> [first, last] log time
     start_ns: int = 0
     end_ns: int = 0
     message_count: int = 0
@@ -984,8 +987,16 @@ class _FileScan:
         :param items: iterable of (log_time, channel_id)
         """
         counts = self.counts
+        spans = self.spans
         for log_time, channel_id in items:
             counts[channel_id] = counts.get(channel_id, 0) + 1
+            span = spans.get(channel_id)
+            if span is None:
+                spans[channel_id] = [log_time, log_time]
+            elif log_time > span[1]:
+                span[1] = log_time
+            elif log_time < span[0]:
+                span[0] = log_time
         if items:
             low = min(t for t, _ in items)
             high = max(t for t, _ in items)
@@ -1180,19 +1191,24 @@ class BagReader:
     partial last chunk) or is corrupted is read up to the damage when ``recover`` is True;
     otherwise a :class:`BagError` names the file and the offset.
 
-    Attributes: ``topics`` (topic -> type), ``counts`` (topic -> messages), ``start_ns`` and
+    Attributes: ``topics`` (topic -> type), ``counts`` (topic -> messages), ``spans`` (topic ->
+    (first, last) log time, for topics with messages), ``start_ns`` and
     ``end_ns`` (first and last log time, 0 for an empty bag), ``message_count``, ``files``,
     ``recovered``, ``lost_bytes``, ``warning`` (one line, or None), ``topic_metadata``
     (topic -> {'type', 'offered_qos_profiles', 'type_description_hash'}).
     """
 
-    def __init__(self, bag: str, recover: bool = True, progress=None, *, _files=None):
+    def __init__(self, bag: str, recover: bool = True, progress=None, *, check_span=True,
+                 _files=None):
         """Open and validate a bag.
 
         :param bag: a bag directory (metadata.yaml optional) or a single .mcap file
         :param recover: read damaged files up to the damage instead of raising
         :param progress: optional callable(bytes_done, bytes_total) called while scanning
-        :raises BagError: if the bag cannot be read (or is damaged and recover is False)
+        :param check_span: refuse a bag whose log times run outside its simulated span (past
+            its last /clock by more than quad_sim.log_time.MAX_LEAD_NS)
+        :raises BagError: if the bag cannot be read (or is damaged and recover is False, or
+            its log times are not all simulation time and check_span is True)
         """
         bag = os.fspath(bag)
         self.bag = bag
@@ -1220,6 +1236,7 @@ class BagReader:
             self._scans.append(scan)
         self.topics = {}
         self.counts = {}
+        self.spans = {}
         self.topic_metadata = {}
         self._topic_of = []
         for scan in self._scans:
@@ -1240,6 +1257,12 @@ class BagReader:
                         'type_description_hash': channel.metadata.get('topic_type_hash', ''),
                     }
                 self.counts[channel.topic] += scan.counts.get(channel_id, 0)
+                span = scan.spans.get(channel_id)
+                if span is not None:
+                    known_span = self.spans.get(channel.topic)
+                    self.spans[channel.topic] = (tuple(span) if known_span is None else
+                                                 (min(known_span[0], span[0]),
+                                                  max(known_span[1], span[1])))
                 topic_of[channel_id] = channel.topic
             self._topic_of.append(topic_of)
         with_messages = [s for s in self._scans if s.message_count]
@@ -1250,6 +1273,10 @@ class BagReader:
         self.recovered = bool(damaged)
         self.lost_bytes = sum(s.lost_bytes for s in damaged)
         self.warning = self._make_warning(damaged, note)
+        if check_span:
+            outside = _check_span(self.spans)
+            if outside is not None:
+                raise BagError(f'{bag}: {outside}')
 
     def _make_warning(self, damaged, note):
         parts = [note] if note else []
@@ -1472,7 +1499,7 @@ def recover_bag(bag_dir, backup: bool = False) -> RecoveryReport:
         files = _glob_mcap(bag_dir)
     else:
         raise BagError(f'no bag at {bag_dir}: no such file or directory')
-    reader = BagReader(bag_dir, recover=True, _files=files)
+    reader = BagReader(bag_dir, recover=True, check_span=False, _files=files)
     report = RecoveryReport(bag_dir, reader.recovered, reader.message_count, dict(reader.counts),
                             reader.lost_bytes, reader.start_ns, reader.end_ns, reader.warning)
     work_root = os.path.dirname(bag_dir) if single else bag_dir

@@ -19,7 +19,7 @@ import math
 import os
 import sys
 import time
-from quad_sim.cli import (EXIT_FAIL, EXIT_OK, EXIT_USAGE, split_ros_args, UsageError,
+from quad_sim.cli import (about, EXIT_FAIL, EXIT_OK, EXIT_USAGE, split_ros_args, UsageError,
                           UsageParser)
 
 CLOCK = '/clock'
@@ -332,7 +332,7 @@ def open_bag(args):
     try:
         reader = BagReader(args.bag, recover=True)
     except BagError as exc:
-        raise UsageError(f'{args.bag}: {exc}') from None
+        raise UsageError(about(args.bag, exc)) from None
     if reader.message_count == 0:
         raise UsageError(f'{args.bag}: the bag holds no messages')
     topics, synth = select_topics(reader.topics, args.topics, args.clock)

@@ -65,3 +65,10 @@ def split_ros_args(argv):
         i = argv.index('--ros-args')
         return argv[:i], argv[i:]
     return argv, []
+
+
+def about(path, why):
+    """Return the one line 'PATH: WHY', naming the path once even if why already starts with
+    it (the bag reader's errors do)."""
+    why = str(why)
+    return why if why.startswith(f'{path}: ') else f'{path}: {why}'

@@ -2,12 +2,14 @@
 bag_recorder: records the package's topics to a rosbag2 bag directory (MCAP storage).
 
 Subscriptions take the serialized CDR bytes (no deserialisation on the hot path) and write
-them with log time = the message's simulation stamp [ns] (header.stamp, Clock.clock,
-controller_state's stamp_s field). Chunks are flushed at least every simulated second, so a
-killed recorder loses at most about one second; SIGINT/SIGTERM print "bag_recorder: stopping
-on SIGTERM ..." at once (quad_bringup stops the run when it reads it), drain what DDS still
-holds (until nothing arrives for drain_time, at most drain_max) and close the bag properly
-(summary, metadata.yaml).
+them on one clock, simulation time (quad_sim.log_time): the package's stamped topics at their
+stamp [ns] (header.stamp, Clock.clock, controller_state's stamp_s field), everything else
+(/parameter_events) at the latest /clock received; a stamp that cannot be simulation time
+(a node on the wall clock) is logged at that clock too and reported. Chunks are flushed at
+least every simulated second, so a killed recorder loses at most about one second;
+SIGINT/SIGTERM print "bag_recorder: stopping on SIGTERM ..." at once (quad_bringup stops the
+run when it reads it), drain what DDS still holds (until nothing arrives for drain_time, at
+most drain_max) and close the bag properly (summary, metadata.yaml).
 
 Exit codes: 0 stopped and the bag closed, 1 a disk write failed during the run (one line
 naming the file and the cause; the bag is left unfinished and is recovered up to the last
@@ -29,26 +31,31 @@ from std_msgs.msg import Float64MultiArray
 from quad_sim.bag import BagError, BagWriter
 from quad_sim.cli import EXIT_FAIL, EXIT_USAGE, signal_name
 from quad_sim.config import ConfigError, ParamSpec, validate
+from quad_sim.log_time import LogClock
 from quad_sim.ros_common import (cdr_float64_array_first, current_values, DATA_QOS,
                                  declare_specs, init_ros, LATCHED_QOS, make_executor, SimTime,
                                  spin_batched)
 
 NODE_NAME = 'bag_recorder'
-# topic (relative names resolve in the node's namespace), type, QoS
+# how a topic's log time is chosen (quad_sim.log_time): at its simulation-time stamp (the
+# first builtin_interfaces/Time of the message, or controller_state's stamp_s), /clock (which
+# also advances the recorder's clock), or at receipt (the latest /clock)
+STAMP, STATE_STAMP, CLOCK, RECEIPT = 'stamp', 'state_stamp', 'clock', 'receipt'
+# topic (relative names resolve in the node's namespace), type, QoS, log time
 TOPICS = (
-    ('odom', 'nav_msgs/msg/Odometry', DATA_QOS),
-    ('ground_truth', 'nav_msgs/msg/Odometry', DATA_QOS),
-    ('reference', 'trajectory_msgs/msg/MultiDOFJointTrajectory', LATCHED_QOS),
-    ('reference_path', 'nav_msgs/msg/Path', LATCHED_QOS),
-    ('rotor_cmd', 'sensor_msgs/msg/JointState', DATA_QOS),
-    ('rotor_speeds', 'sensor_msgs/msg/JointState', DATA_QOS),
-    ('disturbance', 'geometry_msgs/msg/AccelStamped', DATA_QOS),
-    ('attitude_reference', 'geometry_msgs/msg/Vector3Stamped', DATA_QOS),
-    ('controller_state', 'std_msgs/msg/Float64MultiArray', DATA_QOS),
-    ('/clock', 'rosgraph_msgs/msg/Clock', DATA_QOS),
+    ('odom', 'nav_msgs/msg/Odometry', DATA_QOS, STAMP),
+    ('ground_truth', 'nav_msgs/msg/Odometry', DATA_QOS, STAMP),
+    ('reference', 'trajectory_msgs/msg/MultiDOFJointTrajectory', LATCHED_QOS, STAMP),
+    ('reference_path', 'nav_msgs/msg/Path', LATCHED_QOS, STAMP),
+    ('rotor_cmd', 'sensor_msgs/msg/JointState', DATA_QOS, STAMP),
+    ('rotor_speeds', 'sensor_msgs/msg/JointState', DATA_QOS, STAMP),
+    ('disturbance', 'geometry_msgs/msg/AccelStamped', DATA_QOS, STAMP),
+    ('attitude_reference', 'geometry_msgs/msg/Vector3Stamped', DATA_QOS, STAMP),
+    ('controller_state', 'std_msgs/msg/Float64MultiArray', DATA_QOS, STATE_STAMP),
+    ('/clock', 'rosgraph_msgs/msg/Clock', DATA_QOS, CLOCK),
     ('/parameter_events', 'rcl_interfaces/msg/ParameterEvent',
      QoSProfile(history=HistoryPolicy.KEEP_ALL, reliability=ReliabilityPolicy.RELIABLE,
-                durability=DurabilityPolicy.VOLATILE)),
+                durability=DurabilityPolicy.VOLATILE), RECEIPT),
 )
 REC_SPECS = (
     ParamSpec('bag_path', 'str', 'bag directory to create (must not exist or be empty)'),
@@ -101,44 +108,50 @@ class RecorderNode(Node):
         self.drain_max = v['drain_max']
         self.writer = BagWriter(v['bag_path'], compression=v['compression'])
         self.bag_path = v['bag_path']
-        self.last_ns = 0
+        self.log_clock = LogClock()
         self.received = 0
         self.write_error = None  # BagError of a failed disk write; the recorder then stops
         self.stop = None         # StopFlag, set by main()
         self.last_rx_wall = time.monotonic()
         self.subs = []
-        for name, mtype, qos in TOPICS:
+        for name, mtype, qos, rule in TOPICS:
             full = self.resolve_topic_name(name)
             cid = self.writer.add_topic(full, mtype, _qos_yaml(qos))
-            stamp_of = self._state_stamp if name == 'controller_state' else header_stamp_ns
             self.subs.append(self.create_subscription(
-                _msg_class(mtype), name, self._make_cb(cid, stamp_of, full == '/clock'), qos,
-                raw=True))
+                _msg_class(mtype), name, self._make_cb(cid, full, rule), qos, raw=True))
         self.sim_time = SimTime(self)  # use_sim_time: fed from the /clock recording
 
-    def _state_stamp(self, data):
+    def _log_time(self, topic, rule, data):
+        """Return the log time [ns] of a message (quad_sim.log_time decides)."""
+        lc = self.log_clock
+        if rule == RECEIPT:
+            return lc.receipt(topic)
+        stamp = None
         try:
-            first = cdr_float64_array_first(data)
-        except ValueError:
-            msg = deserialize_message(data, Float64MultiArray)
-            first = msg.data[0] if len(msg.data) else None
-        return int(round(first * 1e9)) if first is not None else self.last_ns
+            if rule == STATE_STAMP:
+                stamp = _state_stamp_ns(data)
+            else:
+                stamp = header_stamp_ns(data)
+        except (struct.error, IndexError, ValueError, OverflowError, TypeError):
+            stamp = None  # unreadable: logged at the clock and counted
+        if rule == CLOCK:
+            t = lc.clock(topic, stamp)
+            self.sim_time.set(lc.now_ns)
+            return t
+        t = lc.stamped(topic, stamp)
+        if lc.first_restamp(topic):
+            seen = 'unreadable' if stamp is None else f'{stamp * 1e-9:.3f} s'
+            self.get_logger().warning(
+                f'{topic}: stamp {seen} is not simulation time (the clock is at '
+                f'{lc.now_ns * 1e-9:.3f} s): logged at the clock; is its publisher on the '
+                'wall clock?')
+        return t
 
-    def _make_cb(self, cid, stamp_of, is_clock):
+    def _make_cb(self, cid, topic, rule):
         def cb(data):
             if self.write_error is not None:
                 return
-            try:
-                t = stamp_of(data)
-            except (struct.error, IndexError):
-                t = self.last_ns
-            else:
-                if t < 0:  # a negative stamp: keep the message at the latest log time
-                    t = self.last_ns
-                elif is_clock:
-                    self.sim_time.set(t)
-            if t > self.last_ns:
-                self.last_ns = t
+            t = self._log_time(topic, rule, data)
             try:
                 self.writer.write(cid, t, data)
             except BagError as exc:
@@ -167,6 +180,16 @@ class RecorderNode(Node):
                 if upto is not None else 'the bag holds no complete chunk')
         return (f'bag_recorder: disk write failed: {self.write_error}; recording stopped, '
                 f'{held} (quad_analyze recovers it)')
+
+
+def _state_stamp_ns(data):
+    """Return controller_state's stamp_s (its first value) [ns], or None if it has none."""
+    try:
+        first = cdr_float64_array_first(data)
+    except ValueError:
+        msg = deserialize_message(data, Float64MultiArray)
+        first = msg.data[0] if len(msg.data) else None
+    return int(round(first * 1e9)) if first is not None else None
 
 
 def _msg_class(mtype):
@@ -217,6 +240,9 @@ def main(args=None):
                 else:
                     print(f'bag_recorder: wrote {sum(node.writer.counts.values())} messages '
                           f'to {node.bag_path}', flush=True)
+                    restamped = node.log_clock.restamp_summary()
+                    if restamped:
+                        print(f'bag_recorder: {restamped}', flush=True)
             node.destroy_node()
         rclpy.try_shutdown()
     return code

@@ -104,6 +104,10 @@ class TrajectoryNode(Node):
         self.dt_ns = int(round(v['plant.dt'] * 1e9))
         self.horizon = v['horizon']
         self.duration = v['duration']
+        # steps of the flight (the plant's n_steps): no chunk starts after the last one, so
+        # the bag ends with the flight (None: the flight runs until stopped)
+        self.n_steps = (int(round(v['duration'] / v['plant.dt'])) if v['duration'] > 0
+                        else None)
         self.pub_ref = self.create_publisher(MultiDOFJointTrajectory, 'reference', LATCHED_QOS)
         self.pub_path = self.create_publisher(Path, 'reference_path', LATCHED_QOS)
         self.create_subscription(Clock, '/clock', self._on_clock, DATA_QOS, raw=True)
@@ -142,7 +146,10 @@ class TrajectoryNode(Node):
         return tpl
 
     def _publish_chunk(self):
+        """Publish the chunk starting at next_k; return False if the flight ends before it."""
         k0 = self.next_k
+        if self.n_steps is not None and k0 >= self.n_steps and k0 > 0:
+            return False
         rows = self._rows(k0, self.horizon)
         if self._chunk is not None:
             self.pub_ref.publish(self._chunk.pack(k0 * self.dt_ns, chunk_values(rows)))
@@ -150,6 +157,7 @@ class TrajectoryNode(Node):
             self.pub_ref.publish(reference_msg(rows, k0 * self.dt_ns, self.dt_ns))
         self.next_k = k0 + self.horizon
         self.chunks += 1
+        return True
 
     def _publish_path(self, period):
         horizon = self.duration if self.duration > 0 else 60.0
@@ -180,7 +188,8 @@ class TrajectoryNode(Node):
         k = t // self.dt_ns
         # keep at least half a chunk ahead of the plant
         while k + self.horizon // 2 >= self.next_k:
-            self._publish_chunk()
+            if not self._publish_chunk():
+                break
 
     def flush(self, timeout=5.0):
         """Wait until every subscriber acknowledged what was published."""

@@ -10,7 +10,9 @@ received at most failsafe_stale ago (wall) and answering a state at most failsaf
 not applied). Failsafe when commands stop (or before the first one): hover
 thrust on every rotor (m g, no torque) until failsafe_grace after the last command (after the
 start if none came), then sqrt(failsafe_thrust) x the hover speed on every rotor (a descent at
-failsafe_thrust m g); each phase is logged once and shows in rotor_speeds.
+failsafe_thrust m g); the rule is quad_sim.failsafe. Every change of phase is logged once
+(and "failsafe over" when commands come back) and shows in rotor_speeds; the last line gives
+the largest lateness of a step decision (the tolerance of any timing read from the bag).
 
 Publishes odom (nav_msgs/Odometry), rotor_speeds (sensor_msgs/JointState, applied [rad/s]),
 disturbance (geometry_msgs/AccelStamped: linear [m/s^2; world], angular [rad/s^2]) and
@@ -38,6 +40,7 @@ from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 
+from quad_sim import failsafe
 from quad_sim import model as qm
 from quad_sim import sensors
 from quad_sim.cli import EXIT_DIVERGED, EXIT_SILENT, EXIT_USAGE
@@ -167,8 +170,11 @@ class PlantNode(Node):
         self.sim_time = SimTime(self)  # the plant is the clock: no /clock subscription
         self.stop = None          # StopFlag, set by main()
         self._cmd = None          # command for the current step (lockstep)
-        self._last_cmd = None     # latest valid command (real-time)
-        self._last_cmd_wall = None
+        # real time: the command watchdog; its clock starts at step 0 (run_realtime)
+        self.failsafe = failsafe.Failsafe(
+            vals['failsafe_stale'], vals['failsafe_grace'], vals['failsafe_thrust'],
+            vp.hover_speed(), time.monotonic())
+        self.max_late = 0.0       # [s] wall: the latest a real-time step was decided
         self.refused = Throttle()
         self.stale = 0
         self._o = np.zeros(N_ODOM)
@@ -215,11 +221,8 @@ class PlantNode(Node):
                 self._cmd = w
             else:
                 self.stale += 1
-        elif (self.k * self.dt_ns - t) * 1e-9 > self.vals['failsafe_stale']:
+        elif not self.failsafe.command(w, t, self.k * self.dt_ns, time.monotonic()):
             self.stale += 1   # real time: the answer to a state that old is not applied
-            return
-        self._last_cmd = w
-        self._last_cmd_wall = time.monotonic()
 
     # -- one step ------------------------------------------------------------------------
     def publish_state(self):
@@ -307,18 +310,21 @@ class PlantNode(Node):
                 executor.spin_once(timeout_sec=min(left, 0.5))
             self.apply(self._cmd)
 
-    def failsafe_command(self):
-        """
-        Return (rotor speeds [rad/s], phase) for real time: phase 0 the latest command (fresh),
-        1 hover thrust on every rotor, 2 the descent (see the module docstring).
-        """
-        age = time.monotonic() - self._last_cmd_wall
-        if self._last_cmd is not None and age <= self.vals['failsafe_stale']:
-            return self._last_cmd, 0
-        if age <= self.vals['failsafe_grace']:
-            return np.full(4, self.vehicle.hover_speed()), 1
-        w = math.sqrt(self.vals['failsafe_thrust']) * self.vehicle.hover_speed()
-        return np.full(4, w), 2
+    def log_failsafe(self, change):
+        """Log a failsafe transition (quad_sim.failsafe) of the current step."""
+        before, now = change
+        t = f'{self.k * self.dt:.3f}'
+        if now == failsafe.HOLD:
+            self.get_logger().warning(
+                f'failsafe at t = {t} s: no rotor_cmd for {self.vals["failsafe_stale"]:g} s, '
+                'holding hover thrust')
+        elif now == failsafe.DESCENT:
+            self.get_logger().error(
+                f'failsafe at t = {t} s: no rotor_cmd for {self.vals["failsafe_grace"]:g} s, '
+                f'descending at {self.vals["failsafe_thrust"]:g} m g')
+        else:
+            self.get_logger().info(f'failsafe over at t = {t} s: rotor_cmd again (after '
+                                   f'{failsafe.PHASE_NAMES[before]})')
 
     def warm_up(self):
         """
@@ -342,8 +348,7 @@ class PlantNode(Node):
         period = self.dt / self.vals['realtime_factor']
         self.warm_up()
         start = time.monotonic()
-        self._last_cmd_wall = start
-        phase = 0
+        self.failsafe.last_wall = start
         while self.n_steps is None or self.k < self.n_steps:
             self.publish_state()
             deadline = start + (self.k + 1) * period
@@ -353,21 +358,16 @@ class PlantNode(Node):
                 if left <= 0.0:
                     break
                 executor.spin_once(timeout_sec=left)
-            w, now = self.failsafe_command()
-            if now == 1 and phase == 0 and self._last_cmd is not None:
-                self.get_logger().warning(
-                    f'failsafe at t = {self.k * self.dt:.3f} s: no rotor_cmd for '
-                    f'{self.vals["failsafe_stale"]:g} s, holding hover thrust')
-            elif now == 2 and phase != 2:
-                self.get_logger().error(
-                    f'failsafe at t = {self.k * self.dt:.3f} s: no rotor_cmd for '
-                    f'{self.vals["failsafe_grace"]:g} s, descending at '
-                    f'{self.vals["failsafe_thrust"]:g} m g')
-            elif now == 0 and phase == 2:
-                self.get_logger().info(f'failsafe over at t = {self.k * self.dt:.3f} s: '
-                                       'rotor_cmd again')
-            phase = now
+            wall = time.monotonic()
+            self.max_late = max(self.max_late, wall - deadline)
+            w, change = self.failsafe.decide(self.k * self.dt, wall)
+            if change is not None:
+                self.log_failsafe(change)
             self.apply(w)
+
+    def lateness(self):
+        """Return ', max lateness X s' in real time (how late a step was decided), else ''."""
+        return '' if self.vals['lockstep'] else f', max lateness {self.max_late:.4f} s'
 
     def flush(self, timeout=5.0):
         """Wait until every subscriber acknowledged what was published."""
@@ -395,7 +395,7 @@ def main(args=None):
         node.get_logger().info(
             f'done: {node.k} steps ({node.k * node.dt:.3f} s simulated) in {wall:.2f} s wall, '
             f'real-time factor {node.k * node.dt / max(wall, 1e-9):.2f}; refused commands '
-            f'{node.refused.count}, stale commands {node.stale}')
+            f'{node.refused.count}, stale commands {node.stale}{node.lateness()}')
     except ConfigError as exc:
         print(f'plant_sim: {exc}', file=sys.stderr)
         code = EXIT_USAGE
@@ -408,7 +408,7 @@ def main(args=None):
         code = EXIT_DIVERGED
     except Stopped:
         node.flush()
-        node.get_logger().info(f'stopped at t = {node.k * node.dt:.3f} s')
+        node.get_logger().info(f'stopped at t = {node.k * node.dt:.3f} s{node.lateness()}')
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     finally:

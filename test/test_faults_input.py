@@ -597,7 +597,7 @@ def test_plant_refuses_non_finite_negative_and_wrong_length_commands(plant_graph
         reasons.append(log.warnings()[-1])
         assert reasons[-1] == f'refused rotor_cmd ({why}); {n} refused so far'
     assert plant.refused.count == len(cases) == 19
-    assert plant._cmd is None and plant._last_cmd is None
+    assert plant._cmd is None and plant.failsafe.last_cmd is None
     # throttled: many refusals within one second give one warning
     before = len(log.warnings())
     for _ in range(5):

@@ -1,0 +1,81 @@
+"""
+The real-time plant's command watchdog (docs/MODEL.md Appendix A), without ROS or a clock of
+its own: the caller passes the wall time [s] of every event, so the timing is tested on an
+injected clock (test/test_failsafe.py) and plant_sim only wires it.
+
+Phases: NOMINAL flies the latest fresh command; HOLD, once the latest command is older than
+`stale` [s] of wall time, puts the hover speed on every rotor (no torque: holding a
+differential command tipped the vehicle over); DESCENT, once it is older than `grace` [s],
+puts sqrt(thrust) x the hover speed on every rotor (thrust x m g of lift). Before the first
+command the plant holds hover thrust (no transition is reported) and descends after `grace`.
+An answer to a state more than `stale` [s] of simulation time old is not applied (a controller
+resumed after a stall answers its backlog) and is counted.
+"""
+
+import math
+
+import numpy as np
+
+NOMINAL, HOLD, DESCENT = 0, 1, 2
+PHASE_NAMES = {NOMINAL: 'nominal', HOLD: 'hold', DESCENT: 'descent'}
+
+
+class Failsafe:
+    """Decide each real-time step's rotor speeds from the age of the latest fresh command."""
+
+    def __init__(self, stale, grace, thrust, hover_speed, start_wall):
+        """
+        :param stale: age [s] after which a command is no longer applied (hold)
+        :param grace: age [s] after which the plant descends
+        :param thrust: descent lift as a fraction of the weight [-]
+        :param hover_speed: rotor speed of hover [rad/s]
+        :param start_wall: wall time [s] of step 0 (the age of "no command yet" counts from it)
+        """
+        self.stale = float(stale)
+        self.grace = float(grace)
+        self.hover = np.full(4, float(hover_speed))
+        self.descent = np.full(4, math.sqrt(float(thrust)) * float(hover_speed))
+        self.last_cmd = None
+        self.last_wall = float(start_wall)
+        self.phase = HOLD          # hover thrust until the first command
+        self.stale_count = 0       # answers not applied: their state was too old
+        self.events = []           # (t_sim [s], from phase, to phase) of every reported change
+        self._flying = False       # a command has been flown (NOMINAL) at least once
+
+    def command(self, w, stamp_ns, now_ns, wall):
+        """
+        Take a valid rotor command; return True if it is applied from now on.
+
+        :param w: rotor speeds (4,) [rad/s]
+        :param stamp_ns: the state it answers [ns of simulation time]
+        :param now_ns: the plant's current step [ns of simulation time]
+        :param wall: wall time [s] it was taken
+        """
+        if (now_ns - stamp_ns) * 1e-9 > self.stale:
+            self.stale_count += 1
+            return False
+        self.last_cmd = w
+        self.last_wall = float(wall)
+        return True
+
+    def decide(self, t_sim, wall):
+        """
+        Return (rotor speeds (4,) [rad/s], transition) for the step at t_sim [s] decided at
+        wall [s]; transition is None or (from phase, to phase), also kept in events. The hover
+        hold before the first command, and its end when the first command arrives, are not
+        transitions; a descent before it, and its end, are.
+        """
+        age = float(wall) - self.last_wall
+        if self.last_cmd is not None and age <= self.stale:
+            w, phase = self.last_cmd, NOMINAL
+        elif age <= self.grace:
+            w, phase = self.hover, HOLD
+        else:
+            w, phase = self.descent, DESCENT
+        change = None
+        if phase != self.phase and (self._flying or DESCENT in (phase, self.phase)):
+            change = (self.phase, phase)
+            self.events.append((t_sim, self.phase, phase))
+        self.phase = phase
+        self._flying = self._flying or phase == NOMINAL
+        return w, change

@@ -549,6 +549,9 @@ def run_graph(args, scn, node_params, bag_path):
         if removed:
             info['shm_files_removed'] = removed
         info['peak_rss_mib'] = {n: round(v / 1024.0, 1) for n, v in graph.peak_rss_kib.items()}
+        steps = steps_flown(graph.logs['plant_sim'])
+        if steps is not None:
+            info['steps'] = steps
         for s, h in old.items():
             signal.signal(s, h)
         if os.path.isdir(bag_path):
@@ -564,6 +567,16 @@ def run_graph(args, scn, node_params, bag_path):
         message = f'{message}\nquad_bringup: {info["recovered"]}' if message else \
             info['recovered']
     return code, message, info
+
+
+def steps_flown(plant_lines):
+    """Return the steps plant_sim reports it flew ('done: N steps ...'), or None if it did not
+    say (stopped, diverged or killed: the bag's /clock count is then what was flown)."""
+    for line in reversed(plant_lines):
+        _, sep, rest = line.partition('done: ')
+        if sep and rest.split(' ', 1)[0].isdigit():
+            return int(rest.split(' ', 1)[0])
+    return None
 
 
 def recover_note(bag_path):

@@ -19,17 +19,20 @@ def recorded_run(tmp_path_factory):
         tmp = tmp_path_factory.mktemp('recorded')
         cmd = [sys.executable, '-m', 'quad_sim.bringup', '--scenario', 'circle',
                '--duration', str(DURATION), '--bag-dir', str(tmp), '--bag-name', 'run',
-               '--json', '--quiet']
+               '--json', '--quiet', '--domain-id', str(fresh_domain())]
         res = subprocess.run(cmd, env=dict(os.environ), capture_output=True, text=True,
                              timeout=300)
         assert res.returncode == 0, res.stderr[-2000:]
+        from bag_checks import check_bag
+        check_bag(tmp / 'run')
         _CACHE['bag'] = tmp / 'run'
     return _CACHE['bag']
 
 
 def fresh_domain():
-    """Return a ROS_DOMAIN_ID other than the session's (conftest.py), for a clean graph."""
-    return 200 + int(os.environ.get('ROS_DOMAIN_ID', '0')) % 30
+    """Return a ROS domain nobody else uses (domains.py), for a clean graph."""
+    import domains
+    return domains.take()
 
 
 def stop(proc, timeout=10.0):

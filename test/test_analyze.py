@@ -218,6 +218,7 @@ def test_rosbags_written_bag_gives_same_metrics(run_bag, rosbags_bag):
     assert rc == 0 and 'B - A' in out and 'iae.total' in out
 
 
+@pytest.mark.bag_contract(skip='a copy of the run cut mid-file on purpose')
 def test_truncated_bag_recovered_with_one_line(run_bag, tmp_path):
     """Given a bag whose writer was killed (file cut mid-chunk, no metadata.yaml), the
     analysis reads it up to the last complete chunk and says in one line how much was

@@ -513,6 +513,7 @@ def test_metadata_yaml_is_rosbag2_version_9(tmp_path):
         assert profile['deadline'] == {'sec': 9223372036, 'nsec': 854775807}
 
 
+@pytest.mark.bag_contract(skip='writes log times out of order on purpose')
 def test_out_of_order_writes_read_back_in_log_time_order(tmp_path):
     """Messages written slightly out of order come back sorted by log time."""
     from rosbags.rosbag2 import Reader
@@ -528,6 +529,7 @@ def test_out_of_order_writes_read_back_in_log_time_order(tmp_path):
         assert [t for _, t, _ in rosbags_reader.messages()] == [t * MS for t in range(10)]
 
 
+@pytest.mark.bag_contract(skip='files whose log times overlap, on purpose')
 def test_multi_file_bag_and_write_metadata(tmp_path):
     """Two storage files merge in log-time order; write_metadata describes both."""
     from rosbags.rosbag2 import Reader
@@ -756,6 +758,7 @@ def test_truncated_file_recovers_every_complete_chunk(tmp_path, where):
         assert rosbags_reader.message_count == expected
 
 
+@pytest.mark.bag_contract(skip='a chunk corrupted on purpose')
 def test_corrupted_chunk_in_the_middle_is_never_misread(tmp_path):
     """A flipped byte inside a chunk is an error naming file and offset, or a stop point."""
     writer, raws = _write_odom(tmp_path / 'bad')

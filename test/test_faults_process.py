@@ -49,9 +49,9 @@ HOVER_HOLD = re.compile(r'\[plant_sim\]: failsafe at t = ([0-9.]+) s: no rotor_c
 
 
 def domain(offset):
-    """Return a ROS domain of this test (0..101, distinct per offset, beside conftest's)."""
-    base = int(os.environ.get('ROS_DOMAIN_ID', '0'))
-    return 10 + (base + 11 * offset) % 90
+    """Return the ROS domain of the test numbered offset (domains.py: held by nobody else)."""
+    import domains
+    return domains.named(('faults_process', offset))
 
 
 # -- processes and shared memory ----------------------------------------------------------
@@ -339,6 +339,7 @@ def report(name, **figures):
 
 # -- 1. a controller killed in lockstep ---------------------------------------------------
 
+@pytest.mark.bag_contract(slack=2, reason='the state the killed controller never answered, and its last controller_state, lost with it')
 def test_controller_killed_mid_flight_stops_the_run(tmp_path):
     """Given a lockstep flight under way, when bsmc_controller is SIGKILLed, then
     quad_bringup names it, stops every other process and exits 1 within STOP_TIMEOUT; no
@@ -382,6 +383,7 @@ def test_controller_killed_mid_flight_stops_the_run(tmp_path):
 
 # -- 2. SIGTERM / SIGINT to quad_bringup --------------------------------------------------
 
+@pytest.mark.bag_contract(slack=1, reason='the state published when the signal came is not answered')
 @pytest.mark.parametrize('sig', [signal.SIGTERM, signal.SIGINT], ids=['SIGTERM', 'SIGINT'])
 def test_signal_to_bringup_closes_the_bag(tmp_path, sig):
     """Given a flight under way, when quad_bringup gets SIGTERM or SIGINT, then it stops
@@ -410,6 +412,7 @@ def test_signal_to_bringup_closes_the_bag(tmp_path, sig):
         run.kill()
 
 
+@pytest.mark.bag_contract(slack=1, reason='the state the silent controller never answered')
 def test_controller_silent_in_lockstep_plant_names_it(tmp_path):
     """Given a lockstep flight under way, when bsmc_controller stops answering but stays
     alive (SIGSTOP), then after --timeout plant_sim says which node is silent and exits 3,
@@ -500,6 +503,7 @@ def test_recorder_sigterm_closes_its_bag_and_stops_the_run(tmp_path):
         run.kill()
 
 
+@pytest.mark.bag_contract(slack=int(CHUNK_SKEW_S / DT), reason='recovered up to its last complete chunk: the topics end within CHUNK_SKEW_S')
 def test_recorder_sigkill_loses_at_most_about_one_second(tmp_path):
     """Given a flight under way, when bag_recorder is SIGKILLed, then quad_bringup says so,
     stops every node, exits 1 and recovers the bag; load_run and rosbags read it, and it ends
@@ -577,68 +581,113 @@ def plant_topics(bag):
                            meas=np.array([odom[k] for k in keys]))
 
 
+def _phase_runs(data, w_hover, w_descent):
+    """Return [(phase, first step, steps)] of a real-time run read from its bag: 'hold' where
+    every rotor turns at exactly the hover speed, 'descent' at exactly the descent speed,
+    'nominal' elsewhere (the controller's commands)."""
+    w = data.rotor_speeds
+    phase = np.where(np.all(w == w_hover, axis=1), 1,
+                     np.where(np.all(w == w_descent, axis=1), 2, 0))
+    edges = np.flatnonzero(np.diff(phase)) + 1
+    starts = np.concatenate(([0], edges))
+    ends = np.concatenate((edges, [len(phase)]))
+    names = {0: 'nominal', 1: 'hold', 2: 'descent'}
+    return [(names[int(phase[a])], int(a), int(b - a)) for a, b in zip(starts, ends)]
+
+
+LATENESS = re.compile(r'max lateness ([0-9.]+) s')
+FAILSAFE_OVER = re.compile(r'\[plant_sim\]: failsafe over at t = ([0-9.]+) s')
+
+
+@pytest.mark.bag_contract(skip='checked in the test, with the slack the run measured')
 def test_realtime_failsafe_is_in_the_bag(tmp_path):
     """Given a real-time flight under way, when bsmc_controller stops answering (SIGSTOP,
-    alive), then once its last command is failsafe_stale old the plant applies the hover speed
-    on every rotor until failsafe_grace, then sqrt(failsafe_thrust) x the hover speed, logs
-    both phases, and the bag's rotor_speeds show them."""
+    alive) for failsafe_grace + 1 s, then the bag's rotor_speeds show the failsafe as
+    quad_sim.failsafe decides it (its timing is proved exactly in test_failsafe.py; this test
+    proves the wiring): nominal flight, then hover speed on every rotor for failsafe_grace -
+    failsafe_stale, then the descent speed until commands come back, then nominal again; the
+    plant logs each change at the step the bag shows. Every duration is read from the bag's
+    stamps, with the tolerance the plant measured (its largest lateness of a step decision)."""
     from quad_bsmc.analysis import load_run
     from quad_sim.model import VehicleParams
     from quad_sim.plant_node import RUN_DEFAULTS
+    from bag_checks import check_bag
     grace = RUN_DEFAULTS['failsafe_grace']  # [s]
     stale = RUN_DEFAULTS['failsafe_stale']  # [s]
-    silent = grace + 1.0  # [s] wall the controller stays stopped
+    silent = grace + 1.0  # [s] wall the controller stays stopped (the fault itself)
     env = dict(os.environ,
                QUAD_BSMC_CONFIG_DIR=config_with_scenario(tmp_path, 'gentle', GENTLE))
-    run = Run(tmp_path, domain(5), '--realtime', '--scenario', 'gentle', duration=6.0,
+    # long enough for any recovery; the test stops it (SIGINT) once commands are back
+    run = Run(tmp_path, domain(5), '--realtime', '--scenario', 'gentle', duration=60.0,
               env=env)
     try:
         run.wait_under_way(topic='/rotor_cmd')  # the controller answers (kernels compiled)
         pid = run.node_pid('quad_bsmc.controller_node')
+        seen = len(run.err)
+        t_stop = time.monotonic()
         os.kill(pid, signal.SIGSTOP)
         time.sleep(silent)
         os.kill(pid, signal.SIGCONT)
+        measured = time.monotonic() - t_stop  # [s] wall: at least this long without commands
+        # the event: the plant says it descended, then that commands are back
+
+        def back():
+            lines = run.err[seen:]
+            down = [i for i, ln in enumerate(lines) if FAILSAFE.search(ln)]
+            return bool(down) and any(FAILSAFE_OVER.search(ln) for ln in lines[down[0]:])
+        end = time.monotonic() + START_TIMEOUT
+        while run.p.poll() is None and time.monotonic() < end and not back():
+            run.note()
+            time.sleep(0.1)
+        assert back(), run.text()
+        run.p.send_signal(signal.SIGINT)
         rc = run.wait()
         text = run.text()
-        assert rc in (0, bringup.EXIT_DIVERGED), text
+        assert rc == 128 + signal.SIGINT, text
+        late = [float(m.group(1)) for ln in run.err for m in [LATENESS.search(ln)] if m]
+        assert late, text
+        tol = late[-1] + 2 * DT  # [s] a decision is late by at most this, plus a step each end
         data = plant_topics(run.bag)   # every plant step, answered by the controller or not
         v = VehicleParams(**{k.split('.', 1)[1]: val for k, val in
                              load_run(run.bag).vehicle.items()})
-        w_fs = np.sqrt(RUN_DEFAULTS['failsafe_thrust']) * v.hover_speed()  # [rad/s]
         w_h = v.hover_speed()  # [rad/s]
-        t_fs = [float(m.group(1)) for ln in run.err for m in [FAILSAFE.search(ln)] if m]
-        t_h = [float(m.group(1)) for ln in run.err for m in [HOVER_HOLD.search(ln)] if m]
-        # the silence: the first hover hold after 1 s, then the descent after it (a loaded
-        # machine can also delay the first command past the grace at start-up, and after
-        # SIGCONT the controller's backlog can leave more stale moments, each logged again)
-        t_h = min(t for t in t_h if t > 1.0)
-        t_fs = min(t for t in t_fs if t > t_h)
-        k_fs = int(np.searchsorted(data.t, t_fs - DT / 2))
-        k_h = int(np.searchsorted(data.t, t_h - DT / 2))
-        w = data.rotor_speeds
-        assert data.t[k_fs] == pytest.approx(t_fs, abs=1e-9)
-        # hover thrust on every rotor from the hold line to the descent line, and the
-        # command before it was not
-        assert np.all(w[k_h:k_fs] == w_h) and not np.all(w[k_h - 1] == w_h)
-        # after the grace: exactly the failsafe speed on every rotor, for the rest of the
-        # silence (or until the run ended)
-        fs = np.all(w == w_fs, axis=1)
-        k_end = k_fs + int(np.argmin(fs[k_fs:])) if not fs[k_fs:].all() else len(fs)
-        fs_s = (k_end - k_fs) * DT
-        hold_s = (k_fs - k_h) * DT   # ~ grace - stale (the wall clock paces the steps)
-        tilt = np.abs(data.meas[k_fs:k_end, 6:8]).max() if k_end > k_fs else 0.0  # [rad]
-        report('real-time failsafe', exit=rc, failsafe_at_s=t_fs, held_s=round(hold_s, 3),
-               failsafe_s=round(fs_s, 3), w_failsafe=round(w_fs, 2),
-               tilt_at_failsafe_rad=round(float(np.abs(data.meas[k_fs, 6:8]).max()), 3),
-               max_tilt_in_failsafe_rad=round(float(tilt), 3))
-        assert (grace - stale) * 0.6 <= hold_s <= (grace - stale) * 1.2
-        assert fs_s >= min(silent - grace - 0.3, (len(fs) - k_fs) * DT)
+        w_fs = np.sqrt(RUN_DEFAULTS['failsafe_thrust']) * w_h  # [rad/s]
+        runs = _phase_runs(data, w_h, w_fs)
+        # the silence: the longest descent after the flight began (a loaded machine may also
+        # show a start-up descent or a short hold without one: each is its own failsafe)
+        flown = next(i for i, r in enumerate(runs) if r[0] == 'nominal')
+        i_d = max((i for i in range(flown, len(runs)) if runs[i][0] == 'descent'),
+                  key=lambda i: runs[i][2])
+        hold_steps = runs[i_d - 1][2] if runs[i_d - 1][0] == 'hold' else 0
+        k_h = runs[i_d][1] - hold_steps
+        assert runs[i_d - 1 - (hold_steps > 0)][0] == 'nominal', runs[flown:i_d + 2]
+        assert i_d + 1 < len(runs) and runs[i_d + 1][0] == 'nominal', runs[i_d - 2:]
+        hold_s = hold_steps * DT
+        descent_s = runs[i_d][2] * DT
+        report('real-time failsafe', exit=rc, hold_s=round(hold_s, 3),
+               descent_s=round(descent_s, 3), silence_wall_s=round(measured, 3),
+               max_lateness_s=late[-1], tilt_in_descent_rad=round(float(np.abs(
+                   data.meas[runs[i_d][1]:runs[i_d][1] + runs[i_d][2], 6:8]).max()), 3))
+        # hold: from the first decision with the last command older than stale to the first
+        # older than grace (real-time factor 1: wall time = simulated time)
+        assert abs(hold_s - (grace - stale)) <= tol, (hold_s, grace - stale, tol)
+        # descent: from grace after the last command until one comes back after SIGCONT
+        assert descent_s >= measured - grace - tol, (descent_s, measured, tol)
+        # the plant logged each change at the step the bag shows it
+        t_d, t_over = data.t[runs[i_d][1]], data.t[runs[i_d + 1][1]]
+        logged = {(m.group(1), m.group(2)) for ln in run.err for m in [re.search(
+            r'\[plant_sim\]: failsafe (at|over at) t = ([0-9.]+) s', ln)] if m}
+        assert ('at', f'{t_d:.3f}') in logged, (t_d, logged)
+        assert ('over at', f'{t_over:.3f}') in logged, (t_over, logged)
+        if hold_steps:
+            assert ('at', f'{data.t[k_h]:.3f}') in logged, (data.t[k_h], logged)
         assert f'descending at {RUN_DEFAULTS["failsafe_thrust"]:g} m g' in text
-        # after SIGCONT the controller's answers to its backlog are stale (not applied) until
-        # it has caught up; then the plant flies on its commands again
-        over = [float(m.group(1)) for m in re.finditer(r'failsafe over at t = ([0-9.]+) s',
-                                                      text)]
-        assert any(t > t_fs for t in over), text
+        # the bag contract: the plant's topics hold every step but the one the SIGINT came
+        # in; the controller answers at most every state, and a stall costs it those it
+        # dropped from its queue (at most the silence and the time it took to catch up:
+        # the descent and the stale answers after it)
+        check_bag(run.bag, slack=1, controller_slack=runs[i_d][2] + hold_steps
+                  + int(np.ceil((stale + tol) / DT)))
         check_nothing_left(run)
     finally:
         run.kill()   # SIGCONT, then SIGKILL, to every process of the run
@@ -734,6 +783,7 @@ def test_too_little_free_space_exits_2_before_starting(tmp_path):
     assert processes_of_run(domain(7), 'quad_') == []
 
 
+@pytest.mark.bag_contract(slack=int(CHUNK_SKEW_S / DT), reason='recovered up to its last complete chunk: the topics end within CHUNK_SKEW_S')
 def test_disk_write_failure_mid_run(tmp_path):
     """Given a file-size limit (RLIMIT_FSIZE, SIGXFSZ ignored: write() fails with EFBIG as on
     a full disk) on the run, when the bag outgrows it, then bag_recorder says the disk write

@@ -8,6 +8,8 @@ import sys
 import pytest
 import yaml
 
+import domains
+
 from quad_bsmc import closed_loop, metrics
 from quad_bsmc.controllers import default_params
 from quad_sim.config import defaults, PLANT_SPECS, VEHICLE_SPECS
@@ -22,7 +24,7 @@ def _bringup(tmp_path, *extra, name='run'):
     env = dict(os.environ)
     cmd = [sys.executable, '-m', 'quad_sim.bringup', '--scenario', 'circle', '--duration',
            str(DURATION), '--bag-dir', str(tmp_path), '--bag-name', name, '--json', '--quiet',
-           *extra]
+           '--domain-id', str(domains.take()), *extra]
     return subprocess.run(cmd, env=env, capture_output=True, text=True, timeout=300)
 
 

@@ -37,7 +37,7 @@ def served():
     ctx = rclpy.Context()
     # a domain of its own: the live tests below have another /bsmc_controller in the
     # session's domain, and two nodes of one name would share the service names
-    rclpy.init(context=ctx, domain_id=fresh_domain() + 1)
+    rclpy.init(context=ctx, domain_id=fresh_domain())
     ctrl = ControllerNode(context=ctx)
     me = rclpy.create_node('fuzzer', context=ctx, start_parameter_services=False)
     ex = SingleThreadedExecutor(context=ctx)

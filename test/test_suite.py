@@ -324,9 +324,10 @@ def test_rotor_tv_of_a_sample_rate_square_wave():
 def test_suite_graph_and_in_process_agree_on_one_short_run(tmp_path):
     """Given quad_bringup --suite paper --only compare_smc --duration 1.5, run once through
     the ROS graph and once --in-process, then every metric agrees to 1e-6 relative and the
-    report names the run. (Own ROS domain outside conftest's 100..199, so that a graph of a
-    parallel test session cannot answer our plant.)"""
-    domain = str(200 + os.getpid() % 32)
+    report names the run. (Own ROS domain, test/domains.py, so that no other graph can answer
+    our plant.)"""
+    import domains
+    domain = str(domains.take())
     out = {}
     for mode in ('graph', 'in-process'):
         d = tmp_path / mode

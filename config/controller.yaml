@@ -3,37 +3,37 @@
 # Gain units: c1, lam, c2 [1/s]; k1 [unit of the channel / s^2] (m/s^2 or rad/s^2); k2 [1/s].
 bsmc_controller:
   ros__parameters:
-    law: bsmc               # [-] source: 'bsmc' (MODEL.md 2), 'smc' or 'bsc' (MODEL.md 3)
-    ctrl_mass: true         # [-] source: controller knows the payload mass, MODEL.md 2.9
-    nominal_mass: 1.5       # [kg] source: model mass when ctrl_mass is false, MODEL.md 2.9
-    alloc: prioritized      # [-] source: 'prioritized' or 'clip' rotor allocation, MODEL.md 1.6
-    xy_thrust: eq           # [-] source: 'eq' or 'actual' U1 used by the x/y laws, MODEL.md 2.4
-    ref_derivs: filter      # [-] source: 'filter' or 'zero' desired-angle derivatives, MODEL.md 2.5
-    filter_omega: 40.0      # [rad/s] source: third-order command filter bandwidth, MODEL.md 2.5
-    tilt_max: 0.6           # [rad] source: desired roll/pitch clamp, MODEL.md 2.5
-    cos_tilt_min: 0.2       # [-] source: guard cos(phi)cos(theta) >= 0.2 in U1, MODEL.md 2.2
-    u1_min_factor: 0.5      # [-] source: x/y laws use U1 >= 0.5 m g, MODEL.md 2.4
-    eps: 0.0                # [unit of s] source: boundary layer width, 0 = pure sgn (MODEL.md 2.1)
-    compensate_drag: false  # [-] source: drag is a lumped disturbance, MODEL.md 1.5
-    cross_term_cancel: false  # [-] source: optional +e1 term, MODEL.md 2.6
+    law: bsmc               # [-] source: 'bsmc' (docs/MODEL.md 2), 'smc' or 'bsc' (docs/MODEL.md 3)
+    ctrl_mass: true         # [-] source: controller knows the payload mass, docs/MODEL.md 2.9
+    nominal_mass: 1.5       # [kg] source: model mass when ctrl_mass is false, docs/MODEL.md 2.9
+    alloc: prioritized      # [-] source: 'prioritized' or 'clip' rotor allocation, docs/MODEL.md 1.6
+    xy_thrust: eq           # [-] source: 'eq' or 'actual' U1 used by the x/y laws, docs/MODEL.md 2.4
+    ref_derivs: filter      # [-] source: 'filter' or 'zero' desired-angle derivatives, docs/MODEL.md 2.5
+    filter_omega: 40.0      # [rad/s] source: third-order command filter bandwidth, docs/MODEL.md 2.5
+    tilt_max: 0.6           # [rad] source: desired roll/pitch clamp, docs/MODEL.md 2.5
+    cos_tilt_min: 0.2       # [-] source: guard cos(phi)cos(theta) >= 0.2 in U1, docs/MODEL.md 2.2
+    u1_min_factor: 0.5      # [-] source: x/y laws use U1 >= 0.5 m g, docs/MODEL.md 2.4
+    eps: 0.0                # [unit of s] source: boundary layer width, 0 = pure sgn (docs/MODEL.md 2.1)
+    compensate_drag: false  # [-] source: drag is a lumped disturbance, docs/MODEL.md 1.5
+    cross_term_cancel: false  # [-] source: optional +e1 term, docs/MODEL.md 2.6
     bsmc:
-      x:     {c1: 2.0, lam: 0.5, k1: 0.02, k2: 5.0}     # [1/s, 1/s, m/s^2, 1/s] source: MODEL.md 2.7
-      y:     {c1: 2.0, lam: 0.5, k1: 0.02, k2: 5.0}     # [1/s, 1/s, m/s^2, 1/s] source: MODEL.md 2.7
-      z:     {c1: 2.0, lam: 0.5, k1: 0.5, k2: 5.0}      # [1/s, 1/s, m/s^2, 1/s] source: MODEL.md 2.7
-      phi:   {c1: 14.0, lam: 4.0, k1: 1.0, k2: 30.0}    # [1/s, 1/s, rad/s^2, 1/s] source: MODEL.md 2.7
-      theta: {c1: 14.0, lam: 4.0, k1: 1.0, k2: 30.0}    # [1/s, 1/s, rad/s^2, 1/s] source: MODEL.md 2.7
-      psi:   {c1: 6.0, lam: 2.0, k1: 0.5, k2: 10.0}     # [1/s, 1/s, rad/s^2, 1/s] source: MODEL.md 2.7
+      x:     {c1: 2.0, lam: 0.5, k1: 0.02, k2: 5.0}     # [1/s, 1/s, m/s^2, 1/s] source: docs/MODEL.md 2.7
+      y:     {c1: 2.0, lam: 0.5, k1: 0.02, k2: 5.0}     # [1/s, 1/s, m/s^2, 1/s] source: docs/MODEL.md 2.7
+      z:     {c1: 2.0, lam: 0.5, k1: 0.5, k2: 5.0}      # [1/s, 1/s, m/s^2, 1/s] source: docs/MODEL.md 2.7
+      phi:   {c1: 14.0, lam: 4.0, k1: 1.0, k2: 30.0}    # [1/s, 1/s, rad/s^2, 1/s] source: docs/MODEL.md 2.7
+      theta: {c1: 14.0, lam: 4.0, k1: 1.0, k2: 30.0}    # [1/s, 1/s, rad/s^2, 1/s] source: docs/MODEL.md 2.7
+      psi:   {c1: 6.0, lam: 2.0, k1: 0.5, k2: 10.0}     # [1/s, 1/s, rad/s^2, 1/s] source: docs/MODEL.md 2.7
     smc:
-      x:     {lam: 1.5, k1: 0.5}      # [1/s, m/s^2] source: MODEL.md 3 (reconstructed)
-      y:     {lam: 1.5, k1: 0.5}      # [1/s, m/s^2] source: MODEL.md 3 (reconstructed)
-      z:     {lam: 2.0, k1: 5.0}      # [1/s, m/s^2] source: MODEL.md 3 (reconstructed)
-      phi:   {lam: 10.0, k1: 15.0}    # [1/s, rad/s^2] source: MODEL.md 3 (reconstructed)
-      theta: {lam: 10.0, k1: 15.0}    # [1/s, rad/s^2] source: MODEL.md 3 (reconstructed)
-      psi:   {lam: 6.0, k1: 8.0}      # [1/s, rad/s^2] source: MODEL.md 3 (reconstructed)
+      x:     {lam: 1.5, k1: 0.5}      # [1/s, m/s^2] source: docs/MODEL.md 3 (reconstructed)
+      y:     {lam: 1.5, k1: 0.5}      # [1/s, m/s^2] source: docs/MODEL.md 3 (reconstructed)
+      z:     {lam: 2.0, k1: 5.0}      # [1/s, m/s^2] source: docs/MODEL.md 3 (reconstructed)
+      phi:   {lam: 10.0, k1: 15.0}    # [1/s, rad/s^2] source: docs/MODEL.md 3 (reconstructed)
+      theta: {lam: 10.0, k1: 15.0}    # [1/s, rad/s^2] source: docs/MODEL.md 3 (reconstructed)
+      psi:   {lam: 6.0, k1: 8.0}      # [1/s, rad/s^2] source: docs/MODEL.md 3 (reconstructed)
     bsc:
-      x:     {c1: 2.0, c2: 4.0}       # [1/s, 1/s] source: MODEL.md 3 (reconstructed)
-      y:     {c1: 2.0, c2: 4.0}       # [1/s, 1/s] source: MODEL.md 3 (reconstructed)
-      z:     {c1: 2.5, c2: 4.0}       # [1/s, 1/s] source: MODEL.md 3 (reconstructed)
-      phi:   {c1: 16.0, c2: 25.0}     # [1/s, 1/s] source: MODEL.md 3 (reconstructed)
-      theta: {c1: 16.0, c2: 25.0}     # [1/s, 1/s] source: MODEL.md 3 (reconstructed)
-      psi:   {c1: 10.0, c2: 15.0}     # [1/s, 1/s] source: MODEL.md 3 (reconstructed)
+      x:     {c1: 2.0, c2: 4.0}       # [1/s, 1/s] source: docs/MODEL.md 3 (reconstructed)
+      y:     {c1: 2.0, c2: 4.0}       # [1/s, 1/s] source: docs/MODEL.md 3 (reconstructed)
+      z:     {c1: 2.5, c2: 4.0}       # [1/s, 1/s] source: docs/MODEL.md 3 (reconstructed)
+      phi:   {c1: 16.0, c2: 25.0}     # [1/s, 1/s] source: docs/MODEL.md 3 (reconstructed)
+      theta: {c1: 16.0, c2: 25.0}     # [1/s, 1/s] source: docs/MODEL.md 3 (reconstructed)
+      psi:   {c1: 10.0, c2: 15.0}     # [1/s, 1/s] source: docs/MODEL.md 3 (reconstructed)

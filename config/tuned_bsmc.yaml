@@ -1,4 +1,4 @@
-# GA-tuned BSMC gains, written by quad_tune (MODEL.md 4.3).
+# GA-tuned BSMC gains, written by quad_tune (docs/MODEL.md 4.3).
 # J = 2.64036 on circle:1 (20 s), best of 20 run(s), pop 50, 100 generations, seed 0
 # Use: quad_bringup --scenario circle --params-file THIS_FILE
 #  or: bsmc_controller --ros-args --params-file THIS_FILE

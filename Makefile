@@ -40,8 +40,8 @@ test: setup
 	$(PY) -P -m pytest -q test
 
 bench: setup
-	$(PY) -P -m quad_bsmc.bench
-	$(PY) -P -m quad_bsmc.bench_ga
+	$(PY) -P -m quad_bsmc.apps.bench
+	$(PY) -P -m quad_bsmc.apps.bench_ga
 
 clean:
 	rm -rf $(VENV) build *.egg-info .numba_cache .ros_log

@@ -2,14 +2,14 @@
 
 from glob import glob
 
-from setuptools import setup
+from setuptools import find_packages, setup
 
 PACKAGE = 'quad_bsmc'
 
 setup(
     name=PACKAGE,
     version='0.1.0',
-    packages=['quad_sim', 'quad_bsmc'],
+    packages=find_packages(include=['quad_sim', 'quad_sim.*', 'quad_bsmc', 'quad_bsmc.*']),
     data_files=[
         ('share/ament_index/resource_index/packages', ['resource/' + PACKAGE]),
         ('share/' + PACKAGE, ['package.xml']),
@@ -23,15 +23,15 @@ setup(
     license='Apache-2.0',
     entry_points={
         'console_scripts': [
-            'plant_sim = quad_sim.plant_node:main',
-            'bsmc_controller = quad_bsmc.controller_node:main',
-            'trajectory_generator = quad_sim.trajectory_node:main',
-            'bag_recorder = quad_sim.recorder_node:main',
-            'quad_bringup = quad_sim.bringup:main',
-            'quad_tune = quad_bsmc.tune:main',
-            'quad_param = quad_bsmc.param_cli:main',
-            'quad_bag_play = quad_sim.bag_play:main',
-            'quad_analyze = quad_bsmc.analyze_cli:main',
+            'plant_sim = quad_sim.nodes.plant:main',
+            'bsmc_controller = quad_bsmc.nodes.controller:main',
+            'trajectory_generator = quad_sim.nodes.trajectory:main',
+            'bag_recorder = quad_sim.nodes.recorder:main',
+            'quad_bringup = quad_bsmc.apps.bringup:main',
+            'quad_tune = quad_bsmc.apps.tune:main',
+            'quad_param = quad_sim.apps.param:main',
+            'quad_bag_play = quad_sim.apps.bag_play:main',
+            'quad_analyze = quad_bsmc.apps.analyze:main',
         ],
     },
 )

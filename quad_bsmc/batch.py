@@ -9,7 +9,7 @@ quad_sim.trajectories, quad_sim.disturbances, quad_bsmc.control_core), per step 
     traj_eval + yaw_roundtrip;  control_step;  applied_speeds;  (accumulate);  RK4 step
 
 Nothing is logged: per vehicle only the running sums of the metrics of quad_bsmc.metrics
-are kept (MODEL.md 4.2):
+are kept (docs/MODEL.md 4.2):
     IAE per axis x, y, z [m s], phi, theta, psi [rad s] (errors as
     metrics.tracking_errors: position vs reference, roll/pitch vs the raw desired angles
     out[O_PHID], out[O_THETAD], yaw wrapped), the fraction of saturated steps [-], the
@@ -28,7 +28,7 @@ from quad_bsmc import control_core as cc
 from quad_bsmc.controllers import Controller
 from quad_sim import model as qm
 from quad_sim.disturbances import N_WIND, wind_eval
-from quad_sim.frames import N_ODOM, odom_to_state, state_to_odom, yaw_roundtrip
+from quad_sim.frames import N_ODOM, odom_to_state, state_to_odom, step_time, yaw_roundtrip
 from quad_sim.trajectories import N_REF, R_PSI, traj_eval, TRAJ_PARAMS
 
 # per-vehicle result row
@@ -39,8 +39,8 @@ R_DONE = 8       # steps done (= n_steps unless diverged)
 N_RES = 9
 N_TP = max(len(v) for v in TRAJ_PARAMS.values())  # trajectory parameter slots
 
-DIVERGED_J = 1e6     # objective of a diverged run (MODEL.md 4.2)
-SAT_WEIGHT = 1e3     # rho: weight of the saturated-step fraction (MODEL.md 4.2)
+DIVERGED_J = 1e6     # objective of a diverged run (docs/MODEL.md 4.2)
+SAT_WEIGHT = 1e3     # rho: weight of the saturated-step fraction (docs/MODEL.md 4.2)
 
 
 # The core runs without numba's reference counting (_nrt=False): it allocates nothing (all
@@ -59,7 +59,7 @@ def _simulate_core(p, c, g, kind, tp, wp, dt, dt_ns, substeps, n_steps, s, div_a
         if qm.diverged(s, div_angle, div_pos):
             done = k
             break
-        t = (k * dt_ns) * 1e-9
+        t = step_time(k, dt_ns)
         wind_eval(wp, t, d)
         state_to_odom(s, model, o)
         odom_to_state(o, meas)
@@ -134,7 +134,7 @@ def _batch(p, c, g, kind, tp, wp, dt, dt_ns, substeps, n_steps, s0, div_angle, d
 @dataclass
 class BatchResult:
     """
-    Metrics of N closed-loop runs (quad_bsmc.metrics definitions, MODEL.md 4.2).
+    Metrics of N closed-loop runs (quad_bsmc.metrics definitions, docs/MODEL.md 4.2).
 
     :param iae: IAE per axis (N, 6): x, y, z [m s], phi, theta, psi [rad s]
     :param saturation_fraction: fraction of the steps done with a saturated allocation (N,)
@@ -151,7 +151,7 @@ class BatchResult:
 
     @property
     def total_iae(self):
-        """Return the plain sum of the six IAEs (N,) (MODEL.md: 'total IAE')."""
+        """Return the plain sum of the six IAEs (N,) (docs/MODEL.md: 'total IAE')."""
         return self.iae.sum(axis=1)
 
     @property
@@ -161,7 +161,7 @@ class BatchResult:
 
     def objective(self, sat_weight=SAT_WEIGHT, diverged_j=DIVERGED_J):
         """
-        Return the GA objective J (N,) of MODEL.md 4.2.
+        Return the GA objective J (N,) of docs/MODEL.md 4.2.
 
         J = total IAE + sat_weight * saturation fraction, or diverged_j for a diverged run.
         """

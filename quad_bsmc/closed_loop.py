@@ -17,7 +17,7 @@ from quad_bsmc.controllers import Controller
 from quad_sim import model as qm
 from quad_sim import sensors
 from quad_sim.disturbances import wind_eval
-from quad_sim.frames import N_ODOM, odom_to_state, state_to_odom, yaw_roundtrip
+from quad_sim.frames import N_ODOM, odom_to_state, state_to_odom, step_time, yaw_roundtrip
 from quad_sim.trajectories import N_REF, R_PSI, traj_eval
 
 
@@ -51,7 +51,7 @@ def run_loop_sensed(p, dt, dt_ns, substeps, c, g, kind, tp, wp, n_steps, s0, div
     for k in range(n_steps):
         if qm.diverged(s, div_angle, div_pos):
             return k
-        t = (k * dt_ns) * 1e-9
+        t = step_time(k, dt_ns)
         wind_eval(wp, t, d)
         sensors.measure(s, model, std, o)
         sensors.delay_odom(dbuf, k, o, od)
@@ -154,5 +154,5 @@ def run(scenario, vehicle, plant_opts, ctrl_params, x0=None):
                            tp, wp, n, qm.initial_state(x0), plant_opts['plant.diverge_angle'],
                            plant_opts['plant.diverge_position'], std, dbuf, *logs)
     logs = [a[:done] for a in logs]
-    return Log(*logs[:6], dt=dt, diverged_at=(done * dt_ns) * 1e-9 if done < n else None,
+    return Log(*logs[:6], dt=dt, diverged_at=step_time(done, dt_ns) if done < n else None,
                truth=logs[6])

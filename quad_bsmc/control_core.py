@@ -1,11 +1,11 @@
 """
-Numba kernel of the three control laws: BSMC (MODEL.md 2), SMC and BSC (MODEL.md 3).
+Numba kernel of the three control laws: BSMC (docs/MODEL.md 2), SMC and BSC (docs/MODEL.md 3).
 
-One step follows MODEL.md 2.8: z -> U1 (and U1_bar), x/y -> Ux, Uy, desired roll/pitch with
+One step follows docs/MODEL.md 2.8: z -> U1 (and U1_bar), x/y -> Ux, Uy, desired roll/pitch with
 clamps, third-order command filter, attitude -> U2..U4, allocation -> rotor speeds.
 
 Data passed as arrays (index constants below) so that a batch of vehicles runs the same code:
-    c   controller constants (N_C,), built by quad_bsmc.controllers.ControllerConfig.pack()
+    c   controller constants (N_C,), built by quad_bsmc.controllers.pack_config()
     g   gains (6, 4): rows x, y, z, phi, theta, psi;
         columns BSMC (c1, lam, k1, k2); SMC (0, lam, k1, 0); BSC (c1, c2, 0, 0)
     mem controller memory (N_MEM,): filter states and last rotor command
@@ -21,7 +21,8 @@ see quad_sim.model.
 import numpy as np
 from numba import njit
 
-from quad_bsmc.mixer import allocate_scalar, mix_scalar
+from quad_bsmc.mixer import allocate_scalar
+from quad_sim.rotors import mix_scalar
 
 LAW_BSMC, LAW_SMC, LAW_BSC = 0, 1, 2
 LAWS = {'bsmc': LAW_BSMC, 'smc': LAW_SMC, 'bsc': LAW_BSC}
@@ -104,7 +105,7 @@ def channel_law(law, g, e1, e1d, chi_dd, eps, cross):
     BSC: e2 = e1d + c1 e1, nu = chi_dd + c1 e1d + e1 + c2 e2 (s reported as e2).
 
     :param g: the channel's gain row (4,)
-    :param cross: add +e1 to nu (MODEL.md 2.6, BSMC/SMC only)
+    :param cross: add +e1 to nu (docs/MODEL.md 2.6, BSMC/SMC only)
     """
     return channel_law_scalar(law, g[0], g[1], g[2], g[3], e1, e1d, chi_dd, eps, cross)
 
@@ -114,7 +115,7 @@ def _filter_rk4(x0, x1, x2, u, wf, dt):
     """
     Return the filter state (value, rate, acceleration) advanced by dt (RK4, u held).
 
-    Third-order critically damped filter of MODEL.md 2.5, from the state (x0, x1, x2).
+    Third-order critically damped filter of docs/MODEL.md 2.5, from the state (x0, x1, x2).
     """
     w2 = wf * wf
     w3 = w2 * wf
@@ -157,7 +158,7 @@ def wrap_angle(a):
 @njit(cache=True, error_model='numpy', inline='always')
 def control_step(c, g, mem, meas, ref, out):
     """
-    Compute one control step (MODEL.md 2.8) and write the results into out (N_OUT,).
+    Compute one control step (docs/MODEL.md 2.8) and write the results into out (N_OUT,).
 
     mem is updated (command filter, last rotor command).
     """
@@ -178,7 +179,7 @@ def control_step(c, g, mem, meas, ref, out):
     dpsi = (sphi * q + cphi * r) / cth
     drag = c[C_DRAG] > 0.5
 
-    # z -> U1 (MODEL.md 2.2)
+    # z -> U1 (docs/MODEL.md 2.2)
     nu_z, s_z, sw_z = channel_law_scalar(law, g[2, 0], g[2, 1], g[2, 2], g[2, 3],
                                          ref[2] - meas[2], ref[5] - meas[5], ref[8], eps,
                                          cross)
@@ -193,7 +194,7 @@ def control_step(c, g, mem, meas, ref, out):
         u1bar = u1
     u1bar = min(max(u1bar, c[C_U1MINF] * mhat * grav), tmax)
 
-    # x, y -> Ux, Uy (MODEL.md 2.4)
+    # x, y -> Ux, Uy (docs/MODEL.md 2.4)
     nu_x, s_x, _ = channel_law_scalar(law, g[0, 0], g[0, 1], g[0, 2], g[0, 3],
                                       ref[0] - meas[0], ref[3] - meas[3], ref[6], eps, cross)
     nu_y, s_y, _ = channel_law_scalar(law, g[1, 0], g[1, 1], g[1, 2], g[1, 3],
@@ -204,21 +205,15 @@ def control_step(c, g, mem, meas, ref, out):
     ux = mhat * nu_x / u1bar
     uy = mhat * nu_y / u1bar
 
-    # desired roll and pitch with clamps (MODEL.md 2.5)
+    # desired roll and pitch with clamps (docs/MODEL.md 2.5)
     psid = ref[9]
     lim = np.sin(c[C_TILT])
     a = ux * np.sin(psid) - uy * np.cos(psid)
     phid = np.arcsin(min(max(a, -lim), lim))
     a = (ux * np.cos(psid) + uy * np.sin(psid)) / np.cos(phid)
     thetad = np.arcsin(min(max(a, -lim), lim))
-    if c[C_REFDER] == REFDER_ZERO:
-        mem[M_FPHI] = phid
-        mem[M_FPHI + 1] = 0.0
-        mem[M_FPHI + 2] = 0.0
-        mem[M_FTHETA] = thetad
-        mem[M_FTHETA + 1] = 0.0
-        mem[M_FTHETA + 2] = 0.0
-    elif mem[M_INIT] == 0.0:
+    if c[C_REFDER] == REFDER_ZERO or mem[M_INIT] == 0.0:
+        # no filter (zero derivatives), or its first step: start at the command, at rest
         mem[M_FPHI] = phid
         mem[M_FPHI + 1] = 0.0
         mem[M_FPHI + 2] = 0.0
@@ -230,7 +225,7 @@ def control_step(c, g, mem, meas, ref, out):
         _filter_advance_at(mem, M_FTHETA, thetad, c[C_WF], c[C_DT])
     mem[M_INIT] = 1.0
 
-    # attitude -> U2, U3, U4 (MODEL.md 2.3)
+    # attitude -> U2, U3, U4 (docs/MODEL.md 2.3)
     ixx, iyy, izz, jr = c[C_IXX], c[C_IYY], c[C_IZZ], c[C_JR]
     omega_r = mem[M_WPREV] - mem[M_WPREV + 1] + mem[M_WPREV + 2] - mem[M_WPREV + 3]
     nu_phi, s_phi, _ = channel_law_scalar(law, g[3, 0], g[3, 1], g[3, 2], g[3, 3],
@@ -246,7 +241,7 @@ def control_step(c, g, mem, meas, ref, out):
     u3 = iyy * (nu_th - (izz - ixx) / iyy * dphi * dpsi - jr / iyy * dphi * omega_r)
     u4 = izz * (nu_psi - (ixx - iyy) / izz * dphi * dtheta)
 
-    # allocation (MODEL.md 1.6)
+    # allocation (docs/MODEL.md 1.6)
     w0, w1, w2, w3, sat = allocate_scalar(k, c[C_B], c[C_L], c[C_WMAX], int(c[C_ALLOC]),
                                           u1, u2, u3, u4)
     out[O_U] = u1

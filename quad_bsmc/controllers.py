@@ -1,7 +1,7 @@
 """
 One controller interface for BSMC, SMC and BSC (no rclpy).
 
-    ctrl = Controller.from_params(params)      # flat dict of ROS parameter values
+    ctrl = Controller(params, dt)              # flat dict of ROS parameter values, period [s]
     out = ctrl.update(t, meas, ref)            # -> ControlOutput (rotor speeds [rad/s], ...)
 
 Parameters are named as the ROS parameters of bsmc_controller: '<law>.<channel>.<gain>' for
@@ -65,7 +65,7 @@ OPTION_SPECS = (
     ParamSpec('u1_min_factor', 'float', 'x/y laws use U1 >= factor m g', '-', 0.01, 1.0),
     ParamSpec('eps', 'float', 'boundary layer of sgn(s), 0 = pure sgn', '-', 0.0, 100.0),
     ParamSpec('compensate_drag', 'bool', 'controller cancels the linear drag'),
-    ParamSpec('cross_term_cancel', 'bool', 'add +e1 to nu (MODEL.md 2.6)'),
+    ParamSpec('cross_term_cancel', 'bool', 'add +e1 to nu (docs/MODEL.md 2.6)'),
 )
 
 CONTROLLER_SPECS = OPTION_SPECS + gain_specs() + VEHICLE_SPECS
@@ -188,13 +188,6 @@ class Controller:
         self.mem = np.zeros(cc.N_MEM)
         self.out = np.zeros(cc.N_OUT)
         self.set_params(params)
-
-    @classmethod
-    def from_defaults(cls, dt, **overrides):
-        """Build a controller from config/ defaults with some parameters overridden."""
-        p = default_params()
-        p.update(overrides)
-        return cls(p, dt)
 
     def set_params(self, params):
         """

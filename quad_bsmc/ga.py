@@ -1,6 +1,6 @@
 """
 Real-coded genetic algorithm with the operators of MATLAB's ga as the paper set it up
-(MODEL.md 4.3), in plain numpy with an explicit, seeded numpy Generator.
+(docs/MODEL.md 4.3), in plain numpy with an explicit, seeded numpy Generator.
 
 One generation (MATLAB's stepGA, minimisation):
     1. fitness scaling by rank (fitscalingrank): the i-th best of P gets 1 / sqrt(i), scaled
@@ -12,7 +12,7 @@ One generation (MATLAB's stepGA, minimisation):
        (crossoverscattered): every gene from one of two parents, each with probability 1/2;
     5. n_m = P - elite - n_x children by Gaussian mutation (mutationgaussian) of every gene,
        std = scale (ub - lb) (1 - shrink g / G) at generation g of G, then clipped to
-       [lb, ub] (MODEL.md 4.3: MATLAB's own Gaussian mutation ignores the bounds);
+       [lb, ub] (docs/MODEL.md 4.3: MATLAB's own Gaussian mutation ignores the bounds);
     6. the new children are scored with one vectorised call objective(X (n, d)) -> J (n,).
 
 The initial population is uniform in [lb, ub] (gacreationuniform), optionally with given rows
@@ -36,7 +36,7 @@ import numpy as np
 @dataclass(frozen=True)
 class GAOptions:
     """
-    GA settings (defaults: MODEL.md 4.3).
+    GA settings (defaults: docs/MODEL.md 4.3).
 
     :param population: population size
     :param generations: maximum number of generations G

@@ -1,5 +1,5 @@
 """
-Performance metrics of a run (MODEL.md 4.2 and 6): one implementation for the in-process
+Performance metrics of a run (docs/MODEL.md 4.2 and 6): one implementation for the in-process
 runs, the bag analysis, the suite and the GA.
 
 Inputs are per-step arrays (step k at t[k], period dt):
@@ -11,8 +11,8 @@ Inputs are per-step arrays (step k at t[k], period dt):
 import numpy as np
 
 AXES = ('x', 'y', 'z', 'phi', 'theta', 'psi')
-CHATTER_T0 = 5.0      # [s] window start of the chattering index, MODEL.md 6
-HFR_CUTOFF = 5.0      # [Hz] MODEL.md 6
+CHATTER_T0 = 5.0      # [s] window start of the chattering index, docs/MODEL.md 6
+HFR_CUTOFF = 5.0      # [Hz] docs/MODEL.md 6
 
 
 def tracking_errors(meas, ref, att_ref):
@@ -42,7 +42,7 @@ def integral_errors(t, e, dt):
 
 def chattering(t, u_applied, dt, scales, t0=CHATTER_T0):
     """
-    Return (ci, tv (4,), hfr (4,)) on the applied inputs over t >= t0 (MODEL.md 6).
+    Return (ci, tv (4,), hfr (4,)) on the applied inputs over t >= t0 (docs/MODEL.md 6).
 
     :param scales: (S1 [N], S2, S3, S4 [N m]) normalising the total variation
     """
@@ -65,7 +65,7 @@ def rotor_tv(t, rotor_speeds, dt, omega_max, t0=CHATTER_T0):
     """
     Return (mean, per rotor (4,)) normalised total-variation rate of the rotor speeds [1/s].
 
-    TV_i = sum |w_i[k+1] - w_i[k]| / (T_w omega_max) over t >= t0 (MODEL.md 6, item 3: what
+    TV_i = sum |w_i[k+1] - w_i[k]| / (T_w omega_max) over t >= t0 (docs/MODEL.md 6, item 3: what
     heats the motors). Like the chattering index it depends on dt; report it with dt.
 
     :param rotor_speeds: applied rotor speeds [rad/s] (N, 4)
@@ -82,7 +82,7 @@ def rotor_tv(t, rotor_speeds, dt, omega_max, t0=CHATTER_T0):
 def step_metrics(t, y, y0, yf):
     """
     Return rise time (10 -> 90 %), settling time (last exit of a +-2 % band) [s] and overshoot
-    [-] of a response y(t) from y0 to the final value yf (MODEL.md 5).
+    [-] of a response y(t) from y0 to the final value yf (docs/MODEL.md 5).
 
     Values are None where they do not apply (no step, never reached).
     """
@@ -107,7 +107,7 @@ def step_metrics(t, y, y0, yf):
 def compute(t, meas, ref, att_ref, u_applied, rotor_speeds, saturated, dt, scales,
             diverged=False, step_axes=()):
     """
-    Return the metrics dict (INTERFACES.md quad_analyze --json keys).
+    Return the metrics dict (docs/INTERFACES.md quad_analyze --json keys).
 
     :param scales: chattering normalisation (S1..S4), see chattering_scales()
     :param step_axes: indices (0 x, 1 y, 2 z) for which to report step metrics

@@ -1,5 +1,5 @@
 """
-Wind gusts as bounded translational disturbances (MODEL.md 5.6).
+Wind gusts as bounded translational disturbances (docs/MODEL.md 5.6).
 
     d_i(t) = scale * A_i * clip(0.5 sin(2 pi f_i t + phase_i) + 0.5 G_i(t), -1, 1),  i = x, y, z
     G_i(t) = P(t; a, b) - P(t; c, d),  P(t; a, b) = sigma(t - a) - sigma(t - b),

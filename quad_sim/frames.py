@@ -165,6 +165,8 @@ def yaw_roundtrip(psi):
     return _yaw_of_quat(q[0], q[1], q[2], q[3])
 
 
+@njit(cache=True, error_model='numpy', inline='always')
 def step_time(k, dt_ns):
-    """Return the simulation time [s] of step k, as every node computes it from stamps."""
+    """Return the simulation time [s] of step k (dt_ns [ns] a step): the one rule of every
+    loop and node, so all of them get the same bits from the same stamps."""
     return (k * dt_ns) * 1e-9

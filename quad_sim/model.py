@@ -1,16 +1,17 @@
 """
-Quadrotor plant: 12-state rigid body, rotors, optional motor lag, RK4 (MODEL.md 1).
+Quadrotor plant: 12-state rigid body, rotors, optional motor lag, RK4 (docs/MODEL.md 1).
 
 Conventions (REP 103): world frame ENU [m], z up, gravity -g e3; body frame FLU.
 Euler angles ZYX (yaw psi about z, then pitch theta about y, then roll phi about x) [rad].
-Rotor numbering and spin directions: see quad_bsmc.mixer.
+Rotor numbering and spin directions: see quad_sim.rotors.
 
 State vector, shape (12,), named by the index constants below:
     X, Y, Z        position [m; world ENU]
     VX, VY, VZ     velocity [m/s; world ENU]
     PHI, THETA, PSI  roll, pitch, yaw [rad; ZYX]
     WX, WY, WZ     angular rate [rad/s]: body rates (p, q, r) [body FLU] for the 'full' form;
-                   Euler rates (phi_dot, theta_dot, psi_dot) for the 'paper' form (MODEL.md 1.5)
+                   Euler rates (phi_dot, theta_dot, psi_dot) for the 'paper' form
+                   (docs/MODEL.md 1.5)
 
 The integrator state appends the four rotor speeds [rad/s] (index W1..W4), shape (16,).
 Disturbances, shape (6,): d_x, d_y, d_z [m/s^2; world], d_phi, d_theta, d_psi [rad/s^2].
@@ -30,9 +31,9 @@ this changes a result bit. No fastmath anywhere.
 from dataclasses import dataclass, fields
 
 import numpy as np
-from numba import njit, prange
+from numba import njit
 
-from quad_bsmc.mixer import mix_scalar
+from quad_sim.rotors import mix_scalar
 
 X, Y, Z, VX, VY, VZ, PHI, THETA, PSI, WX, WY, WZ = range(12)
 W1 = 12
@@ -155,12 +156,12 @@ def derivative_c(pc, s, w_cmd, d, out):
     bq = s[WY]
     c = s[WZ]
     # rate dynamics: Euler's equation with the rotor gyroscopic moment; in the 'paper' form
-    # the same right-hand side drives the Euler rates (MODEL.md 1.5, W_eta ~ I)
+    # the same right-hand side drives the Euler rates (docs/MODEL.md 1.5, W_eta ~ I)
     out[WX] = (iyy_izz * bq * c - jr * bq * omega_r + u1) / ixx + d[3]
     out[WY] = (izz_ixx * a * c + jr * a * omega_r + u2) / iyy + d[4]
     out[WZ] = (ixx_iyy * a * bq + u3) / izz + d[5]
     if full:
-        # body rates (p, q, r) -> Euler rates through W_eta^-1 (MODEL.md 1.3)
+        # body rates (p, q, r) -> Euler rates through W_eta^-1 (docs/MODEL.md 1.3)
         tth = sth / cth
         out[PHI] = a + sphi * tth * bq + cphi * tth * c
         out[THETA] = cphi * bq - sphi * c
@@ -267,7 +268,7 @@ def diverged(s, angle_limit, position_limit):
     """
     Return True if the state is non-finite or beyond the documented limits.
 
-    :param angle_limit: |roll| or |pitch| above this [rad] is divergence (MODEL.md 2.8)
+    :param angle_limit: |roll| or |pitch| above this [rad] is divergence (docs/MODEL.md 2.8)
     :param position_limit: |x|, |y| or |z| above this [m] is divergence
     """
     for i in range(N_EXT):
@@ -306,16 +307,3 @@ def applied_speeds(p, s, w_cmd, w_out):
         for i in range(4):
             w_out[i] = s[W1 + i]
 
-
-@njit(cache=True, error_model='numpy', parallel=True)
-def step_batch(p, s, w_cmd, d, dt, substeps):
-    """
-    Advance a batch of vehicles in place: the same step() on every row, rows in parallel.
-
-    :param p: packed constants per vehicle (N, N_P)
-    :param s: extended states (N, N_EXT)
-    :param w_cmd: rotor commands (N, 4) [rad/s]
-    :param d: disturbances (N, 6)
-    """
-    for i in prange(s.shape[0]):
-        step(p[i], s[i], w_cmd[i], d[i], dt, substeps)

@@ -1,5 +1,5 @@
 """
-Scenarios of MODEL.md 5 from config/scenarios.yaml (no rclpy).
+Scenarios of docs/MODEL.md 5 from config/scenarios.yaml (no rclpy).
 
 A Scenario names a trajectory, a duration, a mass, a law, the wind scale and the modelled
 imperfections (motor lag, odometry noise and delay). quad_bringup, the in-process runner,
@@ -9,7 +9,6 @@ the suite and the GA all build runs from it.
 import math
 from dataclasses import dataclass, field, replace
 
-import numpy as np
 
 from quad_sim.config import ConfigError, config_path, load_yaml
 from quad_sim.disturbances import wind_array
@@ -185,13 +184,6 @@ class SuiteItem:
     label: str
 
 
-def suite_names(path=None):
-    """Return the names of the suites in the scenario file."""
-    _, data = load_scenarios(path)
-    suites = data.get('suite') or {}
-    return sorted(suites) if isinstance(suites, dict) else []
-
-
 def load_suite(name, path=None):
     """
     Return the runs of a named suite (the file's suite: section) as a list of SuiteItem.
@@ -248,13 +240,3 @@ def _fmt(v):
     if isinstance(v, bool):
         return 'true' if v else 'false'
     return str(v)
-
-
-def noise_std_array(noise):
-    """Return the odometry noise std devs as (13,) for the Odometry array layout."""
-    s = np.zeros(13)
-    s[0:3] = noise.get('pos_std', 0.0)
-    s[3:7] = noise.get('att_std', 0.0)
-    s[7:10] = noise.get('vel_std', 0.0)
-    s[10:13] = noise.get('rate_std', 0.0)
-    return s

@@ -1,7 +1,7 @@
 """
 Odometry sensor model: Gaussian noise on the measured state and a transport delay (no rclpy).
 
-Beyond the paper (MODEL.md 8: limitations). Both are off by default; with both off the
+Beyond the paper (docs/MODEL.md 8: limitations). Both are off by default; with both off the
 odometry is bit-identical to quad_sim.frames.state_to_odom.
 
 Noise. Standard deviations, shape (12,), in the plant-state layout of quad_sim.model:

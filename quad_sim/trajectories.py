@@ -1,5 +1,5 @@
 """
-Reference trajectories of MODEL.md 5 with analytic derivatives.
+Reference trajectories of docs/MODEL.md 5 with analytic derivatives.
 
 A trajectory is a kind (TRAJ_*) and a parameter array; traj_eval writes the reference array
 (18,), index constants R_*:

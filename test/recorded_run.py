@@ -17,7 +17,7 @@ def recorded_run(tmp_path_factory):
     """Return the bag directory of a DURATION s circle flown by quad_bringup (made once)."""
     if 'bag' not in _CACHE:
         tmp = tmp_path_factory.mktemp('recorded')
-        cmd = [sys.executable, '-m', 'quad_sim.bringup', '--scenario', 'circle',
+        cmd = [sys.executable, '-m', 'quad_bsmc.apps.bringup', '--scenario', 'circle',
                '--duration', str(DURATION), '--bag-dir', str(tmp), '--bag-name', 'run',
                '--json', '--quiet', '--domain-id', str(fresh_domain())]
         res = subprocess.run(cmd, env=dict(os.environ), capture_output=True, text=True,

@@ -21,7 +21,8 @@ import yaml
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from quad_bsmc import analysis, analyze_cli, cdr_fast, plots
+from quad_bsmc import analysis, cdr_fast, plots
+from quad_bsmc.apps import analyze as analyze_cli
 from quad_sim.bag import BagReader, BagWriter
 from recorded_run import DURATION, recorded_run
 
@@ -59,7 +60,7 @@ METRIC_KEYS = ('iae', 'ise', 'itae', 'chattering_index', 'saturation_fraction',
 
 # --------------------------------------------------------------------------- our bag
 def test_json_has_interface_keys_and_equals_bag_metrics(run_bag):
-    """quad_analyze BAG --json prints the INTERFACES.md keys, the same numbers as
+    """quad_analyze BAG --json prints the docs/INTERFACES.md keys, the same numbers as
     analysis.bag_metrics (the one implementation), and no note for a complete bag."""
     rc, out, err = _cli(run_bag, '--json')
     assert rc == 0, err
@@ -333,7 +334,8 @@ def test_executable_without_rclpy(run_bag):
     """As a process, with rclpy made unimportable: --help exits 0; the analysis (and the
     plots module) import and give the same total IAE; a bad bag exits 2, no traceback."""
     code = ('import sys; sys.modules["rclpy"] = None\n'
-            'from quad_bsmc import analyze_cli, plots, metrics, analysis\n'
+            'from quad_bsmc import plots, metrics, analysis\n'
+            'from quad_bsmc.apps import analyze as analyze_cli\n'
             'sys.exit(analyze_cli.main(sys.argv[1:]))\n')
     env = dict(os.environ, MPLBACKEND='Agg')
     res = subprocess.run([sys.executable, '-c', code, str(run_bag), '--json'],
@@ -341,9 +343,9 @@ def test_executable_without_rclpy(run_bag):
     assert res.returncode == 0, res.stderr
     ours = json.loads(_cli(run_bag, '--json')[1])
     assert json.loads(res.stdout)['iae'] == ours['iae']
-    res = subprocess.run([sys.executable, '-m', 'quad_bsmc.analyze_cli', '--help'],
+    res = subprocess.run([sys.executable, '-m', 'quad_bsmc.apps.analyze', '--help'],
                          capture_output=True, text=True, timeout=120)
     assert res.returncode == 0 and '--report' in res.stdout
-    res = subprocess.run([sys.executable, '-m', 'quad_bsmc.analyze_cli', '/no/bag'],
+    res = subprocess.run([sys.executable, '-m', 'quad_bsmc.apps.analyze', '/no/bag'],
                          capture_output=True, text=True, timeout=120)
     assert res.returncode == 2 and 'Traceback' not in res.stderr

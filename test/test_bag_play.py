@@ -20,12 +20,12 @@ from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 
 from quad_bsmc import cdr_fast
-from quad_sim import bag_play
+from quad_sim.apps import bag_play
 from quad_sim.bag import BagReader, BagWriter
 from quad_sim.ros_common import DATA_QOS, stamp_ns
 from recorded_run import fresh_domain, recorded_run, stop
 
-PLAY = [sys.executable, '-m', 'quad_sim.bag_play']
+PLAY = [sys.executable, '-m', 'quad_sim.apps.bag_play']
 
 
 @pytest.fixture(scope='module')
@@ -127,7 +127,7 @@ def test_replay_reproduces_rotor_commands(run_bag, tmp_path):
     domain = fresh_domain()
     env = _env(domain)
     log = open(tmp_path / 'controller.log', 'w')
-    ctrl = subprocess.Popen([sys.executable, '-m', 'quad_bsmc.controller_node', '--ros-args',
+    ctrl = subprocess.Popen([sys.executable, '-m', 'quad_bsmc.nodes.controller', '--ros-args',
                              '--params-file', str(run_bag / 'run_params.yaml')],
                             env=env, stdout=log, stderr=subprocess.STDOUT,
                             start_new_session=True)

@@ -1,5 +1,5 @@
 """
-Tests of the configuration files and their loaders (STYLE.md 6, MODEL.md 2.7, 3, 4.1, 5).
+Tests of the configuration files and their loaders (STYLE.md 6, docs/MODEL.md 2.7, 3, 4.1, 5).
 
 The shipped files are found through quad_sim.config.config_dir(), so the test checks what
 is installed, not the current directory.
@@ -81,7 +81,7 @@ def test_the_line_checker_catches_undocumented_values(tmp_path):
 
 
 def test_vehicle_and_plant_defaults_match_model_md_4_1():
-    """defaults() loads every vehicle.* and plant.* value with the MODEL.md 4.1 numbers."""
+    """defaults() loads every vehicle.* and plant.* value with the docs/MODEL.md 4.1 numbers."""
     veh = qc.defaults(qc.VEHICLE_SPECS, ('vehicle.yaml',), ('plant_sim',))
     assert set(veh) == {s.name for s in qc.VEHICLE_SPECS}
     expect = {'mass': 1.5, 'g': 9.81, 'arm_length': 0.225, 'k_thrust': 2.98e-6,
@@ -95,7 +95,7 @@ def test_vehicle_and_plant_defaults_match_model_md_4_1():
 
 
 def test_controller_defaults_match_model_md_2_7_and_3():
-    """default_params() loads all controller parameters; gains are the MODEL.md tables."""
+    """default_params() loads all controller parameters; gains are the docs/MODEL.md tables."""
     p = controllers.default_params()
     assert set(p) == {s.name for s in controllers.CONTROLLER_SPECS}
     bsmc = {'x': (2.0, 0.5, 0.02, 5.0), 'y': (2.0, 0.5, 0.02, 5.0), 'z': (2.0, 0.5, 0.5, 5.0),
@@ -207,7 +207,7 @@ def test_defaults_name_the_shipped_file_and_key(tmp_path, monkeypatch, edit, key
 
 
 def test_scenarios_load_with_model_md_5_values():
-    """load_scenarios() gives the four MODEL.md 5 scenarios with their numbers."""
+    """load_scenarios() gives the four docs/MODEL.md 5 scenarios with their numbers."""
     scns, _ = qs.load_scenarios()
     assert {'setpoint', 'circle', 'figure8', 'helix'} <= set(scns)
     c = scns['circle']

@@ -1,7 +1,7 @@
 """
 Tests of the three control laws (BSMC, SMC, BSC) through the one Controller interface.
 
-MODEL.md 2 and 3: channel law formulas re-implemented here, set-point convergence in closed
+docs/MODEL.md 2 and 3: channel law formulas re-implemented here, set-point convergence in closed
 loop, desired-tilt and thrust clamps, hover equilibrium, parameter validation and rollback,
 and what the numeric core does with non-finite input (refusing it is the ROS node's job).
 """
@@ -153,7 +153,8 @@ ERR = st.floats(-10.0, 10.0)
 @given(g=GAIN4, e1=ERR, e1d=ERR, dd=ERR, cross=st.booleans())
 @settings(max_examples=300, deadline=None)
 def test_bsmc_channel_law_is_model_md_2_1(g, e1, e1d, dd, cross):
-    """nu = chi_dd + (c1 + lam)(e2 - c1 e1) + k1 sgn(s) + k2 s, s = lam e1 + e2 (MODEL.md 2.1)."""
+    """nu = chi_dd + (c1 + lam)(e2 - c1 e1) + k1 sgn(s) + k2 s, s = lam e1 + e2
+    (docs/MODEL.md 2.1)."""
     c1, lam, k1, k2 = g
     nu, s, sw = cc.channel_law(cc.LAW_BSMC, np.array(g), e1, e1d, dd, 0.0, cross)
     e2 = e1d + c1 * e1                    # virtual error (step 1)
@@ -366,11 +367,12 @@ def test_wrap_angle_edges():
     assert cc.wrap_angle(2.0 * math.pi) == pytest.approx(0.0, abs=1e-15)
 
 
-# --- one control step against MODEL.md 2.2 - 2.5 -------------------------------------------------
+# --- one control step against docs/MODEL.md 2.2 - 2.5 ----------------------------------
 
 
 def model_md_step(p, meas, ref, w_prev):
-    """Return (U1..U4, phi_d, theta_d, Ux, Uy, U1_bar) of MODEL.md 2.2-2.5 (ref_derivs zero)."""
+    """Return (U1..U4, phi_d, theta_d, Ux, Uy, U1_bar) of docs/MODEL.md 2.2-2.5 (ref_derivs
+    zero)."""
     law = p['law']
     mhat, grav = p['vehicle.mass'], p['vehicle.g']
     k, wmax = p['vehicle.k_thrust'], p['vehicle.omega_max']
@@ -379,7 +381,7 @@ def model_md_step(p, meas, ref, w_prev):
     tmax = 4.0 * k * wmax ** 2
 
     def nu(ch, e1, e1d, dd):
-        """Return (nu, k1 sgn(s)) of MODEL.md 3's table."""
+        """Return (nu, k1 sgn(s)) of docs/MODEL.md 3's table."""
         g = {n: p[f'{law}.{ch}.{n}'] for n in ('c1', 'lam', 'k1', 'k2', 'c2')
              if f'{law}.{ch}.{n}' in p}
         if law == 'bsc':

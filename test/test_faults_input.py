@@ -38,7 +38,7 @@ from trajectory_msgs.msg import MultiDOFJointTrajectory
 
 from quad_bsmc import closed_loop
 from quad_bsmc import control_core as cc
-from quad_bsmc.controller_node import ControllerNode, fast_reference_rows
+from quad_bsmc.nodes.controller import ControllerNode, fast_reference_rows
 from quad_bsmc.controllers import Controller, default_params
 from quad_sim import config as qc
 from quad_sim import model as qm
@@ -542,7 +542,7 @@ def test_controller_refuses_absurd_odometry_and_unreadable_bytes(ctrl_graph):
 @pytest.fixture()
 def plant_graph():
     """A private context: PlantNode (lockstep, step 0) and a tester publishing rotor_cmd."""
-    from quad_sim.plant_node import PlantNode
+    from quad_sim.nodes.plant import PlantNode
     ctx = rclpy.Context()
     rclpy.init(context=ctx)
     plant = PlantNode(context=ctx)
@@ -753,7 +753,7 @@ def bringup_runs(tmp_path_factory):
         env = dict(os.environ, ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST', **extra_env)
         # a short duration first (a case may override it): should a case pass the checks,
         # its graph would end by itself
-        cmd = [sys.executable, '-m', 'quad_sim.bringup', '--duration', '0.01', '--bag-dir',
+        cmd = [sys.executable, '-m', 'quad_bsmc.apps.bringup', '--duration', '0.01', '--bag-dir',
                str(d / 'bags'), '--bag-name', 'run', '--quiet', *args]
         procs[name] = (subprocess.Popen(cmd, cwd=d, env=env, stdout=subprocess.PIPE,
                                         stderr=subprocess.PIPE, text=True), d, path)
@@ -825,7 +825,7 @@ def test_params_file_numbers_read_as_ros_reads_them(tmp_path):
     """A --params-file value written 4e0 or 5e-1 is a double for the ROS parameter parser;
     quad_bringup's check reads it as the same number (PyYAML alone reads a string and
     refused it as 'expected a number'). Checked on build_run, which starts nothing."""
-    from quad_sim import bringup
+    from quad_bsmc.apps import bringup
     path = _params_file(tmp_path, _controller_file('    bsmc:\n      z:\n        k1: 4e0\n'
                                                    '        k2: 5e-1\n    eps: 1E-3\n'))
     _, params = bringup.build_run(bringup.parse_args(['--params-file', path]))

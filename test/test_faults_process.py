@@ -25,7 +25,7 @@ import numpy as np
 import pytest
 import yaml
 
-from quad_sim import bringup
+from quad_sim import graph
 from quad_sim.bag import BagError, BagReader
 from quad_sim.cli import UsageError
 from quad_sim.config import config_dir, defaults, PLANT_SPECS
@@ -348,7 +348,7 @@ def test_controller_killed_mid_flight_stops_the_run(tmp_path):
     run = Run(tmp_path, domain(0))
     try:
         seen = run.wait_under_way()
-        rc, t_stop, text = run.signal_node('quad_bsmc.controller_node', signal.SIGKILL)
+        rc, t_stop, text = run.signal_node('quad_bsmc.nodes.controller', signal.SIGKILL)
         assert rc == 1, text
         assert 'quad_bringup: bsmc_controller was killed by SIGKILL; stopped every node' \
             in text
@@ -397,7 +397,7 @@ def test_signal_to_bringup_closes_the_bag(tmp_path, sig):
         rc = run.wait()
         t_stop = time.monotonic() - t_sig
         text = run.text()
-        assert rc == bringup.EXIT_SIGNAL_BASE + sig, text
+        assert rc == graph.EXIT_SIGNAL_BASE + sig, text
         name = signal.Signals(sig).name
         assert (f'quad_bringup: interrupted by {name}: stopped every node, the bag is kept'
                 in text)
@@ -422,7 +422,7 @@ def test_controller_silent_in_lockstep_plant_names_it(tmp_path):
     run = Run(tmp_path, domain(10), '--timeout', str(timeout))
     try:
         run.wait_under_way()
-        pid = run.node_pid('quad_bsmc.controller_node')
+        pid = run.node_pid('quad_bsmc.nodes.controller')
         t0 = time.monotonic()
         os.kill(pid, signal.SIGSTOP)
         rc = run.wait()
@@ -455,7 +455,7 @@ def test_divergence_through_the_graph_is_reported_and_marked(tmp_path):
     try:
         rc = run.wait()
         text = run.text()
-        assert rc == bringup.EXIT_DIVERGED, text
+        assert rc == graph.EXIT_DIVERGED, text
         m = re.search(r'quad_bringup: diverged at t = ([0-9.]+) s', text)
         assert m, text
         t_div = float(m.group(1))
@@ -466,7 +466,7 @@ def test_divergence_through_the_graph_is_reported_and_marked(tmp_path):
         with open(os.path.join(run.bag, 'run_info.yaml'), encoding='utf-8') as f:
             info = yaml.safe_load(f)
         assert info['diverged'] is True and info['diverged_at'] == pytest.approx(t_div)
-        res = subprocess.run([sys.executable, '-m', 'quad_bsmc.analyze_cli', run.bag,
+        res = subprocess.run([sys.executable, '-m', 'quad_bsmc.apps.analyze', run.bag,
                               '--json'], capture_output=True, text=True, timeout=300,
                              env=run.env)
         assert res.returncode == 0, res.stderr
@@ -486,7 +486,7 @@ def test_recorder_sigterm_closes_its_bag_and_stops_the_run(tmp_path):
     run = Run(tmp_path, domain(3))
     try:
         seen = run.wait_under_way()
-        rc, t_stop, text = run.signal_node('quad_sim.recorder_node', signal.SIGTERM)
+        rc, t_stop, text = run.signal_node('quad_sim.nodes.recorder', signal.SIGTERM)
         assert rc == 1, text
         assert ('quad_bringup: bag_recorder stopped on SIGTERM before the end of the run: '
                 'the run is no longer recorded; stopped every node') in text
@@ -512,7 +512,7 @@ def test_recorder_sigkill_loses_at_most_about_one_second(tmp_path):
     run = Run(tmp_path, domain(4))
     try:
         seen = run.wait_under_way()
-        rc, t_stop, text = run.signal_node('quad_sim.recorder_node', signal.SIGKILL)
+        rc, t_stop, text = run.signal_node('quad_sim.nodes.recorder', signal.SIGKILL)
         assert rc == 1, text
         assert ('quad_bringup: bag_recorder was killed by SIGKILL: the run is no longer '
                 'recorded; stopped every node') in text
@@ -610,7 +610,7 @@ def test_realtime_failsafe_is_in_the_bag(tmp_path):
     stamps, with the tolerance the plant measured (its largest lateness of a step decision)."""
     from quad_bsmc.analysis import load_run
     from quad_sim.model import VehicleParams
-    from quad_sim.plant_node import RUN_DEFAULTS
+    from quad_sim.nodes.plant import RUN_DEFAULTS
     from bag_checks import check_bag
     grace = RUN_DEFAULTS['failsafe_grace']  # [s]
     stale = RUN_DEFAULTS['failsafe_stale']  # [s]
@@ -622,7 +622,7 @@ def test_realtime_failsafe_is_in_the_bag(tmp_path):
               env=env)
     try:
         run.wait_under_way(topic='/rotor_cmd')  # the controller answers (kernels compiled)
-        pid = run.node_pid('quad_bsmc.controller_node')
+        pid = run.node_pid('quad_bsmc.nodes.controller')
         seen = len(run.err)
         t_stop = time.monotonic()
         os.kill(pid, signal.SIGSTOP)
@@ -745,14 +745,14 @@ def test_free_space_check_counts_the_expected_bag(tmp_path):
     """check_bag_folder refuses a file system with less free space than bytes per simulated
     second x duration x margin + the minimum of config/recording.yaml, in one line naming
     the folder, the figures and the file; it accepts one with enough."""
-    fig = bringup.recording_figures()
+    fig = graph.recording_figures()
     assert fig['bag.bytes_per_sim_second'] > 0
-    need = bringup.bag_bytes_needed(50.0)
+    need = graph.bag_bytes_needed(50.0)
     assert need == pytest.approx(fig['bag.bytes_per_sim_second'] * 50.0
                                  * fig['bag.size_margin'] + fig['bag.min_free'])
-    bringup.check_bag_folder(str(tmp_path), 50.0, statvfs=lambda p: _Fs(int(need) + 8192))
+    graph.check_bag_folder(str(tmp_path), 50.0, statvfs=lambda p: _Fs(int(need) + 8192))
     with pytest.raises(UsageError) as err:
-        bringup.check_bag_folder(str(tmp_path), 50.0, statvfs=lambda p: _Fs(int(need) - 8192))
+        graph.check_bag_folder(str(tmp_path), 50.0, statvfs=lambda p: _Fs(int(need) - 8192))
     msg = str(err.value)
     assert msg.startswith(f'{tmp_path}: not enough free space for the bag: ')
     assert 'recording.yaml' in msg and '50 s' in msg and '\n' not in msg

@@ -22,7 +22,7 @@ STEP_TOPICS = ('/odom', '/rotor_cmd', '/rotor_speeds', '/disturbance', '/attitud
 
 def _bringup(tmp_path, *extra, name='run'):
     env = dict(os.environ)
-    cmd = [sys.executable, '-m', 'quad_sim.bringup', '--scenario', 'circle', '--duration',
+    cmd = [sys.executable, '-m', 'quad_bsmc.apps.bringup', '--scenario', 'circle', '--duration',
            str(DURATION), '--bag-dir', str(tmp_path), '--bag-name', name, '--json', '--quiet',
            '--domain-id', str(domains.take()), *extra]
     return subprocess.run(cmd, env=env, capture_output=True, text=True, timeout=300)
@@ -74,7 +74,7 @@ def test_graph_metrics_equal_in_process_run(graph_run):
 
 def test_graph_bag_counts_and_types(graph_run):
     """The bag holds exactly one message per step on every per-step topic, with the
-    types of INTERFACES.md, read by the rosbags library (a reader we did not write)."""
+    types of docs/INTERFACES.md, read by the rosbags library (a reader we did not write)."""
     from rosbags.rosbag2 import Reader
     from rosbags.typesys import get_typestore, Stores
     store = get_typestore(Stores.ROS2_JAZZY)
@@ -123,7 +123,7 @@ def test_bringup_rejects_bad_input_before_starting(tmp_path):
     for extra, text in ((('--scenario', 'nope'), 'unknown scenario'),
                         (('--mass', '-1'), '--mass'),
                         (('--params-file', str(tmp_path / 'missing.yaml')), 'file not found')):
-        res = subprocess.run([sys.executable, '-m', 'quad_sim.bringup', '--bag-dir',
+        res = subprocess.run([sys.executable, '-m', 'quad_bsmc.apps.bringup', '--bag-dir',
                               str(tmp_path), *extra], capture_output=True, text=True,
                              timeout=120)
         assert res.returncode == 2, res.stderr
@@ -142,7 +142,7 @@ def test_graph_with_noise_delay_and_lag_equals_in_process(tmp_path):
     from quad_bsmc.analysis import bag_metrics, load_run
     dur = 2.0
     env = dict(os.environ)
-    res = subprocess.run([sys.executable, '-m', 'quad_sim.bringup', '--scenario', 'all_bsmc',
+    res = subprocess.run([sys.executable, '-m', 'quad_bsmc.apps.bringup', '--scenario', 'all_bsmc',
                           '--duration', str(dur), '--bag-dir', str(tmp_path), '--bag-name',
                           'sensed', '--quiet'], env=env, capture_output=True, text=True,
                          timeout=300)

@@ -1,5 +1,5 @@
 """
-Tests of the performance metrics (MODEL.md 4.2, 5 and 6) on signals with known answers.
+Tests of the performance metrics (docs/MODEL.md 4.2, 5 and 6) on signals with known answers.
 
 IAE/ISE/ITAE of constant errors, yaw wrapping, step metrics of first- and second-order
 responses, and the chattering index of a sample-rate square wave and of a slow sine.
@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 
 from quad_bsmc import metrics
-from quad_bsmc.mixer import mix
+from quad_sim.rotors import mix
 
 DT = 1e-3
 
@@ -23,7 +23,7 @@ def times(duration, dt=DT):
 
 # --- integral errors -----------------------------------------------------------------------------
 
-PAPER_CIRCLE_IAE = (0.2785, 0.3222, 1.9418, 0.0078, 0.0052, 0.0386)   # MODEL.md 5.2
+PAPER_CIRCLE_IAE = (0.2785, 0.3222, 1.9418, 0.0078, 0.0052, 0.0386)   # docs/MODEL.md 5.2
 
 
 def test_iae_of_constant_error_is_error_times_duration():

@@ -1,9 +1,9 @@
-"""DDS discovery stays on this machine by default (INTERFACES.md, Networking)."""
+"""DDS discovery stays on this machine by default (docs/INTERFACES.md, Networking)."""
 
 import os
 
 from quad_sim import ros_common
-from quad_sim.bringup import node_env
+from quad_sim.graph import node_env
 
 
 def test_node_and_bringup_defaults_keep_discovery_on_localhost(monkeypatch):

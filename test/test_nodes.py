@@ -11,7 +11,7 @@ from rclpy.parameter import Parameter
 from sensor_msgs.msg import JointState
 from trajectory_msgs.msg import MultiDOFJointTrajectory
 
-from quad_bsmc.controller_node import ControllerNode
+from quad_bsmc.nodes.controller import ControllerNode
 from quad_bsmc.controllers import Controller, default_params
 from quad_sim import model as qm
 from quad_sim.frames import N_ODOM, odom_to_state, state_to_odom

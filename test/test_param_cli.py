@@ -19,8 +19,8 @@ from hypothesis import given, HealthCheck, settings
 from hypothesis import strategies as st
 from rclpy.executors import SingleThreadedExecutor
 
-from quad_bsmc import param_cli
-from quad_bsmc.controller_node import ControllerNode
+from quad_sim.apps import param as param_cli
+from quad_bsmc.nodes.controller import ControllerNode
 from quad_bsmc.controllers import CONTROLLER_SPECS, default_params
 from recorded_run import fresh_domain, stop
 
@@ -195,7 +195,7 @@ def live(tmp_path_factory):
     """
     log = tmp_path_factory.mktemp('live') / 'controller.log'
     with open(log, 'w') as f:
-        proc = subprocess.Popen([sys.executable, '-m', 'quad_bsmc.controller_node'],
+        proc = subprocess.Popen([sys.executable, '-m', 'quad_bsmc.nodes.controller'],
                                 env=dict(os.environ), stdout=f, stderr=subprocess.STDOUT,
                                 start_new_session=True)
     ctx = rclpy.Context()
@@ -314,16 +314,16 @@ def test_dump_load_round_trip_and_params_file(live, tmp_path):
 def test_executable_help_and_rejection_exit_codes(live):
     """As a process: --help exits 0; a rejected set exits 2 with one line, no traceback."""
     t0 = time.monotonic()
-    res = subprocess.run([sys.executable, '-m', 'quad_bsmc.param_cli', '--help'],
+    res = subprocess.run([sys.executable, '-m', 'quad_sim.apps.param', '--help'],
                          capture_output=True, text=True, timeout=60)
     assert res.returncode == 0 and 'dump' in res.stdout
-    res = subprocess.run([sys.executable, '-m', 'quad_bsmc.param_cli', 'set',
+    res = subprocess.run([sys.executable, '-m', 'quad_sim.apps.param', 'set',
                           'bsmc_controller', 'bsmc.phi.k1', '-2.0'],
                          capture_output=True, text=True, timeout=60, env=dict(os.environ))
     assert res.returncode == 2, res.stderr
     assert len(res.stderr.strip().splitlines()) == 1 and 'Traceback' not in res.stderr
     assert 'bsmc.phi.k1' in res.stderr
-    res = subprocess.run([sys.executable, '-m', 'quad_bsmc.param_cli', 'frob', 'x'],
+    res = subprocess.run([sys.executable, '-m', 'quad_sim.apps.param', 'frob', 'x'],
                          capture_output=True, text=True, timeout=60)
     assert res.returncode == 2 and len(res.stderr.strip().splitlines()) == 1
     assert time.monotonic() - t0 < 60

@@ -1,5 +1,5 @@
 """
-Tests of the plant, the mixer and the rotor allocation (MODEL.md 1).
+Tests of the plant, the mixer and the rotor allocation (docs/MODEL.md 1).
 
 Given / When / Then on the numbers: hover equilibrium, free fall, torque signs, the
 hand-derived linearisation about hover as an oracle, Euler's equation re-implemented with
@@ -17,7 +17,8 @@ from hypothesis import strategies as st
 
 from quad_bsmc import closed_loop, metrics
 from quad_bsmc.controllers import default_params
-from quad_bsmc.mixer import ALLOC_CLIP, ALLOC_PRIORITIZED, allocate, mix, mix_inverse
+from quad_bsmc.mixer import ALLOC_CLIP, ALLOC_PRIORITIZED, allocate, mix_inverse
+from quad_sim.rotors import mix
 from quad_sim import model as qm
 from quad_sim.config import defaults, PLANT_SPECS, VEHICLE_SPECS
 from quad_sim.scenarios import get_scenario
@@ -44,7 +45,7 @@ def vehicle(**changes):
 
 
 def mixer_matrix(vp):
-    """Return the 4x4 mixer matrix of MODEL.md 1.6, typed in from the document."""
+    """Return the 4x4 mixer matrix of docs/MODEL.md 1.6, typed in from the document."""
     k, b, lk = vp.k_thrust, vp.b_drag, vp.arm_length * vp.k_thrust
     return np.array([[k, k, k, k],
                      [0.0, -lk, 0.0, lk],
@@ -182,7 +183,7 @@ def test_positive_roll_and_pitch_tilt_thrust_to_minus_y_and_plus_x():
 @given(st.lists(st.floats(0.0, 4300.0 ** 2), min_size=4, max_size=4))
 @settings(max_examples=200, deadline=None)
 def test_mixer_rows_match_model_md(w_sq):
-    """mix() equals the MODEL.md 1.6 matrix: U2 = l k (w4^2 - w2^2), U3 = l k (w3^2 - w1^2)."""
+    """mix() equals the docs/MODEL.md 1.6 matrix: U2 = l k (w4^2 - w2^2), U3 = l k (w3^2 - w1^2)."""
     vp = vehicle()
     w_sq = np.array(w_sq)
     u = np.empty(4)
@@ -207,7 +208,7 @@ def rot_zyx(phi, theta, psi):
 
 
 def w_eta(phi, theta):
-    """Return W_eta of MODEL.md 1.3 (body rates = W_eta * Euler rates)."""
+    """Return W_eta of docs/MODEL.md 1.3 (body rates = W_eta * Euler rates)."""
     cf, sf, ct, st_ = math.cos(phi), math.sin(phi), math.cos(theta), math.sin(theta)
     return np.array([[1, 0, -st_], [0, cf, ct * sf], [0, -sf, ct * cf]])
 
@@ -248,7 +249,7 @@ def test_full_form_is_newton_euler_with_gyroscopic_moment(state):
 @given(STATES)
 @settings(max_examples=200, deadline=None)
 def test_paper_form_is_model_md_eq25(state):
-    """The 'paper' derivative equals MODEL.md 1.5 (Euler rates with a1..a5, b1..b3)."""
+    """The 'paper' derivative equals docs/MODEL.md 1.5 (Euler rates with a1..a5, b1..b3)."""
     pv, eta, rates, w, d = (np.array(v) for v in state)
     vp = vehicle()
     s = np.concatenate([pv, eta, rates, w])
@@ -470,7 +471,7 @@ def test_clip_allocation_is_exact_and_unsaturated_inside_the_feasible_set(w_sq):
 
 
 def _stage_fits(vp, u):
-    """Return True if no stage of MODEL.md 1.6 prioritized allocation has to act on u."""
+    """Return True if no stage of docs/MODEL.md 1.6 prioritized allocation has to act on u."""
     k, arm, w2 = vp.k_thrust, vp.arm_length, WMAX ** 2
     c = u[0] / (4.0 * k)
     rp = max(abs(u[1]), abs(u[2])) / (2.0 * arm * k)
@@ -493,7 +494,7 @@ def test_prioritized_allocation_is_exact_where_no_stage_acts(w_sq):
     assert np.allclose(w * w, w_sq, rtol=0.0, atol=1e-12 * WMAX ** 2)
 
 
-@pytest.mark.xfail(strict=True, reason='MODEL.md 1.6 prioritized shifts the collective by the '
+@pytest.mark.xfail(strict=True, reason='docs/MODEL.md 1.6 prioritized shifts the collective by the '
                    'roll/pitch span alone; a feasible U whose yaw part makes room is altered')
 def test_prioritized_allocation_is_exact_for_every_feasible_command():
     """Known gap: w^2 = (0.1, 0.1, 0.1, 0.9) w_max^2 is feasible but gets U1 raised by 1/3."""

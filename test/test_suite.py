@@ -12,7 +12,8 @@ import sys
 import numpy as np
 import pytest
 
-from quad_bsmc import closed_loop, metrics, suite
+from quad_bsmc import closed_loop, metrics
+from quad_bsmc.apps import suite
 from quad_bsmc import control_core as cc
 from quad_bsmc.controllers import Controller, default_params
 from quad_sim import model as qm
@@ -40,7 +41,7 @@ def _metrics(scn, log):
 
 @pytest.fixture(scope='module')
 def comparison():
-    """The three controllers on the full 50 s circle at 1.5 kg (MODEL.md 5.7)."""
+    """The three controllers on the full 50 s circle at 1.5 kg (docs/MODEL.md 5.7)."""
     out = {}
     for law in ('bsc', 'smc', 'bsmc'):
         scn, log = _run(f'compare_{law}')
@@ -123,7 +124,7 @@ EXPECTED = (['setpoint', 'circle', 'figure8', 'helix']
 
 
 def test_every_experiment_of_the_issue_is_a_named_scenario():
-    """Each experiment of MODEL.md 5 (and the limitations) is in the file by name, with
+    """Each experiment of docs/MODEL.md 5 (and the limitations) is in the file by name, with
     the mass, wind, law and imperfection its name says."""
     scns, _ = load_scenarios()
     assert set(EXPECTED) <= set(scns)
@@ -331,7 +332,7 @@ def test_suite_graph_and_in_process_agree_on_one_short_run(tmp_path):
     out = {}
     for mode in ('graph', 'in-process'):
         d = tmp_path / mode
-        cmd = [sys.executable, '-m', 'quad_sim.bringup', '--suite', 'paper', '--only',
+        cmd = [sys.executable, '-m', 'quad_bsmc.apps.bringup', '--suite', 'paper', '--only',
                'compare_smc', '--duration', '1.5', '--out', str(d), '--bag-dir',
                str(tmp_path / 'bags'), '--no-figures', '--quiet', '--domain-id', domain]
         if mode == 'in-process':
@@ -353,7 +354,7 @@ def test_suite_graph_and_in_process_agree_on_one_short_run(tmp_path):
 def test_in_process_without_suite_is_bad_usage():
     """--in-process alone, or --suite with --law, exits 2 with one line."""
     for extra in (['--in-process'], ['--suite', 'paper', '--law', 'smc']):
-        res = subprocess.run([sys.executable, '-m', 'quad_sim.bringup', *extra],
+        res = subprocess.run([sys.executable, '-m', 'quad_bsmc.apps.bringup', *extra],
                              capture_output=True, text=True, timeout=120)
         assert res.returncode == 2
         assert len(res.stderr.strip().splitlines()) == 1 and 'Traceback' not in res.stderr

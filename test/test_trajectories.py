@@ -1,5 +1,5 @@
 """
-Tests of the reference trajectories (MODEL.md 5) and the odometry frame conversions.
+Tests of the reference trajectories (docs/MODEL.md 5) and the odometry frame conversions.
 
 Oracle: every analytic derivative equals the central finite difference of the one below it,
 with a tolerance from the difference formula's truncation and rounding errors.
@@ -16,7 +16,7 @@ from quad_sim import frames
 from quad_sim import model as qm
 from quad_sim import trajectories as tr
 
-# kind -> shape parameters: the scenario values of MODEL.md 5 and a second, faster set
+# kind -> shape parameters: the scenario values of docs/MODEL.md 5 and a second, faster set
 SHAPES = [
     ('setpoint', {'x': 2.0, 'y': 2.0, 'z': 4.0, 'yaw': 0.5}),
     ('circle', {'radius': 1.0, 'omega': 0.5, 'z': 3.0, 'yaw': 0.5}),
@@ -215,7 +215,7 @@ def test_full_state_round_trips_through_odometry(state):
 @given(STATES)
 @settings(max_examples=300, deadline=None)
 def test_paper_state_publishes_w_eta_times_euler_rates(state):
-    """For the paper form, odometry angular velocity = W_eta * Euler rates (MODEL.md 1.3)."""
+    """For the paper form, odometry angular velocity = W_eta * Euler rates (docs/MODEL.md 1.3)."""
     pos, vel, eta, rates = state
     x = np.array(pos + vel + list(eta) + rates)
     o = np.empty(frames.N_ODOM)

@@ -1,7 +1,7 @@
 """
-Tests of the quad_tune CLI (quad_bsmc.tune) on tiny problems (a few individuals and
+Tests of the quad_tune CLI (quad_bsmc.apps.tune) on tiny problems (a few individuals and
 generations of sub-second runs): outputs load and validate, bad input exits 2, resume equals
-an uninterrupted run, the gene order is MODEL.md 2.7.
+an uninterrupted run, the gene order is docs/MODEL.md 2.7.
 """
 
 import json
@@ -11,7 +11,8 @@ import sys
 import numpy as np
 import pytest
 
-from quad_bsmc import batch, tune
+from quad_bsmc import batch
+from quad_bsmc.apps import tune
 from quad_bsmc.controllers import (BSMC_VECTOR_ORDER, Controller, CONTROLLER_NODE,
                                    CONTROLLER_SPECS, default_params, GAIN_NAMES)
 from quad_sim.config import load_param_file, validate
@@ -83,7 +84,7 @@ def test_bad_input_is_one_line_and_exit_2(tmp_path, capsys, argv, needle):
 
 def test_bad_scenario_exit_code_2_from_the_command_line(tmp_path):
     """The real process exits 2 on an unknown --scenario (argparse errors are 2 as well)."""
-    cmd = [sys.executable, '-m', 'quad_bsmc.tune', '--scenario', 'nope', '--quiet',
+    cmd = [sys.executable, '-m', 'quad_bsmc.apps.tune', '--scenario', 'nope', '--quiet',
            '--out', str(tmp_path / 'x.yaml')]
     p = subprocess.run(cmd, capture_output=True, text=True, timeout=120)
     assert p.returncode == 2

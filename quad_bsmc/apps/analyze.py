@@ -2,7 +2,7 @@
 quad_analyze: metrics, figures and a report of one recorded run, or a comparison of two.
 
     quad_analyze BAG                    the metrics table (quad_bsmc.metrics, as the suite)
-    quad_analyze BAG --json             one JSON object (INTERFACES.md keys, SI units)
+    quad_analyze BAG --json             one JSON object (docs/INTERFACES.md keys, SI units)
     quad_analyze BAG --plots DIR        PNG figures (quad_bsmc.plots)
     quad_analyze BAG --report R.html    a report (.html: figures embedded; .md: linked)
     quad_analyze A B                    A and B side by side with B - A

@@ -1,8 +1,8 @@
 """
 Benchmark of the lockstep simulation, printed in one run:
 
-    python -m quad_bsmc.bench                 # core loop, then a 10 s graph run
-    python -m quad_bsmc.bench --duration 20 --repeat 3
+    python -m quad_bsmc.apps.bench                 # core loop, then a 10 s graph run
+    python -m quad_bsmc.apps.bench --duration 20 --repeat 3
 
 Figures: (1) the core closed loop (plant + BSMC at 1 kHz, quad_bsmc.closed_loop.run_loop) on
 the 50 s circle, in steps/s and us/step, numba compilation excluded (warmed up first); (2)
@@ -94,7 +94,7 @@ def bench_graph(duration, domain_id, repeat):
     for i in range(repeat):
         tmp = tempfile.mkdtemp(prefix='quad_bench_')
         try:
-            cmd = [sys.executable, '-m', 'quad_sim.bringup', '--scenario', SCENARIO,
+            cmd = [sys.executable, '-m', 'quad_bsmc.apps.bringup', '--scenario', SCENARIO,
                    '--duration', f'{duration:g}', '--bag-dir', tmp, '--bag-name', f'run{i}',
                    '--domain-id', str(domain_id)]
             t0 = time.perf_counter()
@@ -115,7 +115,7 @@ def bench_graph(duration, domain_id, repeat):
 
 def main(argv=None):
     """Print the figures."""
-    ap = argparse.ArgumentParser(prog='python -m quad_bsmc.bench', description=__doc__.split(
+    ap = argparse.ArgumentParser(prog='python -m quad_bsmc.apps.bench', description=__doc__.split(
         '\n\n')[0].strip(), formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument('--duration', type=float, default=10.0,
                     help='simulated time of the graph run [s] (default 10)')

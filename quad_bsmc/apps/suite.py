@@ -5,12 +5,12 @@ The paper's experiments as one suite: run every run, write a Markdown report and
 
 Each run of the suite (config/scenarios.yaml, suite:) flies in-process on the cores
 (quad_bsmc.closed_loop, ~0.1 s per 50 s run) or through the four-process ROS graph
-(quad_sim.bringup, one bag per run). Both give the same per-step arrays (Record) and the
+(quad_sim.graph, one bag per run). Both give the same per-step arrays (Record) and the
 metrics come from quad_bsmc.metrics (compute, step_metrics, chattering, rotor_tv) for both,
 so the two modes agree to rounding (checked on every run in graph mode).
 
 The report (README.md in the output folder) puts our numbers beside the paper's
-(MODEL.md 5; PAPER below), says plainly where a claim of the paper does not hold here, and
+(docs/MODEL.md 5; PAPER below), says plainly where a claim of the paper does not hold here, and
 links one set of figures per run (figures/). results.json holds every number of the report.
 No model or gain is adjusted to fit the paper.
 """
@@ -30,16 +30,16 @@ import numpy as np
 from quad_bsmc import control_core as cc
 from quad_bsmc import metrics
 from quad_sim.cli import EXIT_DIVERGED, EXIT_OK
-from quad_sim.config import ConfigError, defaults, nest, PLANT_SPECS, validate, VEHICLE_SPECS
+from quad_sim.config import ConfigError, defaults, PLANT_SPECS, validate, VEHICLE_SPECS
 from quad_sim.scenarios import load_suite
 
 AXES = metrics.AXES
-BOUND_T0 = 5.0        # [s] 'bounded' is judged after take-off (MODEL.md 6 window start)
+BOUND_T0 = 5.0        # [s] 'bounded' is judged after take-off (docs/MODEL.md 6 window start)
 BOUND_POS = 0.5       # [m] 'bounded': ‖p - p_d‖ stays below this for t >= BOUND_T0
 AGREE_REL = 1e-6      # [-] graph vs in-process agreement required on every metric
 SUMMARY_RUNS = ('compare_bsc', 'compare_smc', 'compare_bsmc')   # records kept for figures
 
-# The paper's numbers as MODEL.md 5 lists them (Tables 3-5 totals, per-axis values where the
+# The paper's numbers as docs/MODEL.md 5 lists them (Tables 3-5 totals, per-axis values where the
 # text has them). Step metrics: rise [s], settling [s], overshoot [-]; yaw: 'reached within' [s].
 PAPER = {
     'setpoint': {
@@ -173,32 +173,23 @@ def run_in_process(item, duration=None):
 
 def run_graph(item, bag_root, duration=None, domain_id=None, timeout=5.0):
     """
-    Fly one suite item through the four-process graph (quad_sim.bringup); return a Record.
+    Fly one suite item through the four-process graph (quad_sim.graph); return a Record.
 
-    The bag is bag_root/<label>. Controller overrides travel as a --params-file.
+    The bag is bag_root/<label>.
 
     :raises RuntimeError: the graph failed (not: the vehicle diverged)
     """
-    import yaml
     from quad_bsmc.analysis import load_run
-    from quad_sim import bringup
+    from quad_bsmc.run_setup import node_params, run_of
+    from quad_sim import graph
     name = safe_name(item.label)
     os.makedirs(bag_root, exist_ok=True)
-    argv = ['--scenario', item.scenario.name, '--bag-dir', bag_root, '--bag-name', name,
-            '--quiet', '--timeout', str(timeout)]
-    if duration is not None:
-        argv += ['--duration', repr(float(duration))]
-    if domain_id is not None:
-        argv += ['--domain-id', str(domain_id)]
-    if item.params:
-        pf = os.path.join(bag_root, f'.{name}.overrides.yaml')
-        with open(pf, 'w', encoding='utf-8') as f:
-            yaml.safe_dump({'bsmc_controller': {'ros__parameters': nest(item.params)}}, f)
-        argv += ['--params-file', pf]
-    args = bringup.parse_args(argv)
-    scn, node_params = bringup.build_run(args)
+    scn = item.scenario.with_(duration=duration)
+    params = node_params(scn, item.params, f'suite item {item.label}',
+                         command_timeout=timeout)
     bag_path = os.path.abspath(os.path.join(bag_root, name))
-    code, message, info = bringup.run_graph(args, scn, node_params, bag_path)
+    code, message, info = graph.run_graph(run_of(scn, params), params, bag_path, domain_id,
+                                          quiet=True)
     if code not in (EXIT_OK, EXIT_DIVERGED) or not os.path.isdir(bag_path):
         raise RuntimeError(f'{item.label}: graph run failed (exit {code}): {message}')
     run = load_run(bag_path)
@@ -492,7 +483,8 @@ def claims(results):
                     'SMC inputs chatter, BSMC reduces it (Fig. 14; no number)',
                     f'CI BSMC {fmt(ci_m)}, SMC {fmt(ci_s)}: ratio {fmt(_ratio(ci_m, ci_s))}',
                     ci_m <= ci_s / 5.0))
-        out.append(('claim: BSMC reduces chattering vs SMC at equal or better IAE (MODEL.md 6)',
+        out.append(('claim: BSMC reduces chattering vs SMC at equal or better IAE '
+                    '(docs/MODEL.md 6)',
                     'yes', f'CI {fmt(ci_m)} < {fmt(ci_s)}, IAE {fmt(m)} <= {fmt(s)}',
                     ci_m < ci_s and m <= s))
         out.append(('number: BSMC total IAE on the circle as the paper\'s (within 10 %)',
@@ -610,7 +602,7 @@ def report(results, meta, figs):
     a('# Results: the paper\'s experiments, reproduced\n')
     a('Target: *Backstepping Sliding Mode Control of Quadrotor UAV Trajectory*, Mathematics '
       '2025, 13(19), 3205. Model, gains and trajectories are the reconstruction of '
-      '`shared/MODEL.md` (the paper\'s Tables 1, 2 and 4 and its equations are not '
+      '`docs/MODEL.md` (the paper\'s Tables 1, 2 and 4 and its equations are not '
       'available); nothing was tuned to match the paper.\n')
     a(f'Produced by `{meta["command"]}` ({meta["mode"]}, suite `{meta["suite"]}`, '
       f'{meta["date"]}, code {meta["git"]}): {len(results)} runs, flown in '
@@ -621,7 +613,7 @@ def report(results, meta, figs):
           'are 50 s, 20 s for the set-point): numbers are not comparable with the paper\'s.\n')
     a('Conventions: IAE = sum |e| dt per axis, total = plain sum of the six (x, y, z [m s]; '
       'phi, theta, psi [rad s]; roll/pitch against the raw commanded angles); ISE, ITAE '
-      'likewise. CI = chattering index (MODEL.md 6: mean normalised total-variation rate of '
+      'likewise. CI = chattering index (docs/MODEL.md 6: mean normalised total-variation rate of '
       'the applied U1..U4 over t >= 5 s, **at dt = 1 ms**; it scales with 1/dt for '
       'sample-rate switching); HFR = share of the input power above 5 Hz; rotor TV = the same '
       'TV on omega_i / omega_max; saturated = share of steps in which the allocation clipped; '
@@ -648,7 +640,7 @@ def report(results, meta, figs):
     # comparison
     if any(r.group == 'compare' for r in results):
         a('## BSC / SMC / BSMC (Table 5, Fig. 14)\n')
-        a('Circle, calm, default gains of `config/controller.yaml` (MODEL.md 2.7 and 3). '
+        a('Circle, calm, default gains of `config/controller.yaml` (docs/MODEL.md 2.7 and 3). '
           'Paper: total IAE only.\n')
         rows = []
         for lab in ('compare_bsc', 'compare_smc', 'compare_bsmc', 'compare_bsc_m12',
@@ -678,7 +670,7 @@ def report(results, meta, figs):
                 a(f'![{k}](figures/{os.path.basename(summ[k])})\n')
         nom = [r for r in results if r.group == 'nominal_mass']
         if nom:
-            a('### The other reading of the payload mass (MODEL.md 2.9)\n')
+            a('### The other reading of the payload mass (docs/MODEL.md 2.9)\n')
             a('The paper says SMC cannot handle 12 kg. With the controller knowing the mass '
               '(`ctrl_mass: true`, the default) it can, here. With `ctrl_mass: false` '
               '(model mass 1.5 kg whatever the payload) the 12 kg run gives:\n')
@@ -698,10 +690,10 @@ def report(results, meta, figs):
                 a('Under that reading SMC fails at 12 kg and BSMC flies, as the paper says.\n')
 
     # set-point and trajectories
-    for key, title in (('setpoint', 'Set-point at 1.5 kg (MODEL.md 5.1)'),
-                       ('circle', 'Circle at 1.5 kg (MODEL.md 5.2)'),
-                       ('figure8', 'Figure-of-eight at 1.5 kg (MODEL.md 5.3)'),
-                       ('helix', 'Helix at 1.5 kg (MODEL.md 5.4)')):
+    for key, title in (('setpoint', 'Set-point at 1.5 kg (docs/MODEL.md 5.1)'),
+                       ('circle', 'Circle at 1.5 kg (docs/MODEL.md 5.2)'),
+                       ('figure8', 'Figure-of-eight at 1.5 kg (docs/MODEL.md 5.3)'),
+                       ('helix', 'Helix at 1.5 kg (docs/MODEL.md 5.4)')):
         if key not in R:
             continue
         r = R[key]
@@ -721,8 +713,9 @@ def report(results, meta, figs):
     # mass sweep
     ms = [r for r in results if r.group == 'mass']
     if ms:
-        a('## Mass sweep on the circle, calm (Table 3, MODEL.md 5.5)\n')
-        a('Gains unchanged, the controller knows the mass (MODEL.md 2.9). Paper: totals only.\n')
+        a('## Mass sweep on the circle, calm (Table 3, docs/MODEL.md 5.5)\n')
+        a('Gains unchanged, the controller knows the mass (docs/MODEL.md 2.9). '
+          'Paper: totals only.\n')
         rows = []
         for r in ms:
             m = r.metrics
@@ -740,7 +733,7 @@ def report(results, meta, figs):
     # wind
     wd = [r for r in results if r.group == 'wind']
     if wd:
-        a('## Wind gusts (Table 4, MODEL.md 5.6), BSMC on the circle\n')
+        a('## Wind gusts (Table 4, docs/MODEL.md 5.6), BSMC on the circle\n')
         a('Total IAE per 50 s; the paper\'s Table 4 values are not available. Rows: mass, '
           'columns: wind scale (1.0 = the paper\'s +-2 / +-3 / +-5 m/s^2 bounds). In brackets: '
           f'largest ‖p - p_d‖ for t >= {BOUND_T0:g} s [m]; * = not bounded.\n')
@@ -771,7 +764,7 @@ def report(results, meta, figs):
     # limitations
     lim = [r for r in results if r.group == 'limitations']
     if lim:
-        a('## Beyond the paper: motor lag, odometry noise, odometry delay (MODEL.md 8)\n')
+        a('## Beyond the paper: motor lag, odometry noise, odometry delay (docs/MODEL.md 8)\n')
         a('Circle at 1.5 kg, calm. Chosen magnitudes: motor time constant 20 ms; Gaussian '
           'odometry noise per 1 ms sample 1 cm (position), 5 mrad (Euler angles), 2 cm/s '
           '(world velocity), 10 mrad/s (body rates), seed 1; odometry delay 10 ms '
@@ -824,7 +817,7 @@ def disagreements(results):
     for c, p, o in fails:
         out.append(f'- **{c}** — paper: {p}; ours: {o}.')
     out.append('')
-    out.append('What was tried: the model, the gains and the scenarios are MODEL.md\'s '
+    out.append('What was tried: the model, the gains and the scenarios are docs/MODEL.md\'s '
                'reconstruction, unchanged; both readings of the payload mass were run (see '
                'below). The paper\'s own gains (Table 2) and parameters (Table 1) are not '
                'available, so absolute IAE values cannot be expected to match; the orderings '
@@ -844,13 +837,14 @@ def chattering_text(R, ci_bsc, ci_bsmc):
         dt = R['compare_bsmc'].metrics['dt']
         pred = {law: 2.0 * p[f'{law}.z.k1'] * v['vehicle.mass'] / (s1 * dt)
                 for law in ('bsmc', 'smc')}
-        txt += (f'Sample-rate sgn switching predicts TV(U1) = 2 k1_z m / (m g dt) (MODEL.md 6): '
+        txt += (f'Sample-rate sgn switching predicts TV(U1) = 2 k1_z m / (m g dt) '
+                f'(docs/MODEL.md 6): '
                 f'{pred["bsmc"]:.0f} 1/s for BSMC (k1_z = {p["bsmc.z.k1"]:g}) and '
                 f'{pred["smc"]:.0f} 1/s for SMC (k1_z = {p["smc.z.k1"]:g}); measured '
                 f'{R["compare_bsmc"].metrics["tv"]["u1"]:.0f} and '
                 f'{R["compare_smc"].metrics["tv"]["u1"]:.0f}. So the CI ratio BSMC/SMC is '
                 f'set by the ratio of the switching gains k1 of the two (reconstructed) gain '
-                f'sets (MODEL.md 2.7 and 3), not by the backstepping structure: s_z changes '
+                f'sets (docs/MODEL.md 2.7 and 3), not by the backstepping structure: s_z changes '
                 f'sign {R["compare_bsmc"].metrics["s_sign_changes"]["z"]:.0f} (BSMC) and '
                 f'{R["compare_smc"].metrics["s_sign_changes"]["z"]:.0f} (SMC) times per '
                 f'second, i.e. both switch at the sample rate.')
@@ -871,7 +865,8 @@ def wind_text(R):
                    f'{sf["y"]:.1f}; x and y do not slide even calm). The switching gains '
                    f'k1 = {p["bsmc.x.k1"]:g} / {p["bsmc.y.k1"]:g} / {p["bsmc.z.k1"]:g} m/s^2 are '
                    'far below the wind bounds 2 / 3 / 5 m/s^2, so the reaching condition '
-                   'k1 > sup|d| (MODEL.md 2.1) does not hold and the linear term k2 s does the '
+                   'k1 > sup|d| (docs/MODEL.md 2.1) does not hold and the linear term k2 s '
+                   'does the '
                    'rejecting; that is why the CI falls with the wind '
                    f'({fmt(calm.metrics["chattering_index"], 3)} -> '
                    f'{fmt(full.metrics["chattering_index"], 3)}) and the error grows about '

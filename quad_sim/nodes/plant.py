@@ -47,7 +47,7 @@ from quad_sim.cli import EXIT_DIVERGED, EXIT_SILENT, EXIT_USAGE
 from quad_sim.config import (ConfigError, defaults, load_yaml, config_path, ParamSpec,
                              PLANT_SPECS, validate, VEHICLE_SPECS)
 from quad_sim.disturbances import wind_array, wind_eval
-from quad_sim.frames import N_ODOM, state_to_odom
+from quad_sim.frames import N_ODOM, state_to_odom, step_time
 from quad_sim.messages import odom_msg
 from quad_sim.ros_common import (cdr_joint_velocity, CdrTemplate, current_values, DATA_QOS,
                                  declare_specs, deserialize_checked, flush_publishers, init_ros,
@@ -247,7 +247,7 @@ class PlantNode(Node):
             self._odom.publish(self.pub_odom, t_ns, self._o.tolist())
         self.sim_time.set(t_ns)
         self._clock.publish(self.pub_clock, t_ns, ())
-        wind_eval(self.wp, (self.k * self.dt_ns) * 1e-9, self._d)
+        wind_eval(self.wp, step_time(self.k, self.dt_ns), self._d)
         self._dist.publish(self.pub_dist, t_ns, self._d.tolist())
 
     def apply(self, w_cmd):

@@ -1,16 +1,16 @@
 """
-quad_tune: tune the gains of bsmc, smc or bsc with the GA of MODEL.md 4.3 on the batch
+quad_tune: tune the gains of bsmc, smc or bsc with the GA of docs/MODEL.md 4.3 on the batch
 evaluator (quad_bsmc.batch), for one scenario or a weighted set of them.
 
     quad_tune --law bsmc --scenario circle                        # the paper's protocol
     quad_tune --law smc --scenario circle:1 --scenario circle_m18:0.5 --runs 5
     quad_tune --resume tuned_bsmc.ckpt.json                       # continue a stopped run
 
-Objective (MODEL.md 4.2), per scenario s with weight w_s:
+Objective (docs/MODEL.md 4.2), per scenario s with weight w_s:
     J = sum_s w_s J_s,  J_s = total IAE_s + 1e3 * saturated-step fraction_s,
     J_s = 1e6 if the run diverged (and for a gain vector the controller would reject,
     e.g. c1 + lam = 0).
-Genes, in the order of MODEL.md 2.7, bounds [0, 100]: bsmc c1, lam, k1, k2 per channel
+Genes, in the order of docs/MODEL.md 2.7, bounds [0, 100]: bsmc c1, lam, k1, k2 per channel
 (24), smc lam, k1 (12; c1 = k2 = 0), bsc c1, c2 (12). The law's default gains are one
 individual of the initial population (--no-init-defaults for a purely random start).
 
@@ -45,8 +45,8 @@ from quad_sim.config import ConfigError, defaults, PLANT_SPECS, VEHICLE_SPECS
 from quad_sim.scenarios import get_scenario, load_scenarios
 from quad_sim.cli import EXIT_OK, EXIT_USAGE, UsageError
 
-LOWER, UPPER = 0.0, 100.0          # GA box of every gain (MODEL.md 4.3)
-DEFAULT_DURATION = 20.0            # [s] tuning run length (MODEL.md 4.3)
+LOWER, UPPER = 0.0, 100.0          # GA box of every gain (docs/MODEL.md 4.3)
+DEFAULT_DURATION = 20.0            # [s] tuning run length (docs/MODEL.md 4.3)
 DEFAULT_VALIDATE = ('circle', 'figure8', 'helix', 'circle_m0.5', 'circle_m10', 'circle_m15',
                     'circle_m18')
 CHECKPOINT_VERSION = 1
@@ -55,7 +55,7 @@ CHECKPOINT_VERSION = 1
 # --------------------------------------------------------------------------- genes
 def gene_layout(law):
     """
-    Return the genes of a law in MODEL.md 2.7 order as (row, column, name) of the gain array.
+    Return the genes of a law in docs/MODEL.md 2.7 order as (row, column, name) of the gain array.
 
     :param law: 'bsmc' (24 genes), 'smc' or 'bsc' (12 genes)
     """
@@ -222,7 +222,7 @@ def write_params_yaml(path, law, x, note):
     :param note: one-line description of the tuning (comment at the top)
     """
     vals = gains_params(law, x)
-    lines = [f'# GA-tuned {law.upper()} gains, written by quad_tune (MODEL.md 4.3).',
+    lines = [f'# GA-tuned {law.upper()} gains, written by quad_tune (docs/MODEL.md 4.3).',
              f'# {note}',
              '# Use: quad_bringup --scenario circle --params-file THIS_FILE',
              '#  or: bsmc_controller --ros-args --params-file THIS_FILE',
@@ -298,7 +298,7 @@ def parse_scenario(text):
 def build_parser():
     """Return the argparse parser of quad_tune."""
     ap = argparse.ArgumentParser(
-        prog='quad_tune', description='Tune bsmc/smc/bsc gains with the GA of MODEL.md 4.3.')
+        prog='quad_tune', description='Tune bsmc/smc/bsc gains with the GA of docs/MODEL.md 4.3.')
     ap.add_argument('--law', choices=('bsmc', 'smc', 'bsc'), default='bsmc',
                     help='control law whose gains are tuned (default bsmc)')
     ap.add_argument('--scenario', action='append', metavar='NAME[:W]',
@@ -513,7 +513,7 @@ def summarize(st, problem, runs):
     return {
         'settings': st,
         'objective': 'J = sum_s w_s (total IAE_s + 1e3 sat_fraction_s); 1e6 if diverged '
-                     '(MODEL.md 4.2)',
+                     '(docs/MODEL.md 4.2)',
         'gene_order': names,
         'best_run': best, 'best_j': float(js[best]),
         'best_genes': dict(zip(names, [float(v) for v in x])),

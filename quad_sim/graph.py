@@ -1,21 +1,22 @@
 """
-quad_bringup: start plant_sim, bsmc_controller, trajectory_generator and bag_recorder as four
-processes, fly a scenario, stop them all, print the metrics read back from the bag.
+The process supervisor of quad_bringup: start the four node processes, watch them, stop them
+all, leave a closed (or recovered) bag with run_params.yaml and run_info.yaml beside it.
 
 Everything is checked before anything starts (bad input: one line, exit 2), the bag folder too:
 it must be writable and its file system must have room for the expected bag
 (config/recording.yaml). If a process dies, exits or stops before the run is over (a killed
-controller, a recorder stopped by a signal or by a failed disk write), quad_bringup names it,
-stops the others and exits 1; a bag whose recorder did not close it is recovered up to its
-last complete chunk. No process is left behind.
+controller, a recorder stopped by a signal or by a failed disk write), run_graph names it,
+stops the others and returns exit 1; a bag whose recorder did not close it is recovered up to
+its last complete chunk. No process is left behind.
 
 Exit codes: 0 done, 1 a node failed (named on stderr), 2 bad input or an unusable bag folder,
 4 the vehicle diverged, 128 + N when stopped by signal N (130 SIGINT, 143 SIGTERM; every node
 is stopped and the bag is closed).
+
+The command line (quad_bringup) is quad_bsmc.apps.bringup; this module knows no control law:
+the controller is one node of the graph, named by its module.
 """
 
-import datetime
-import json
 import math
 import os
 import signal
@@ -28,16 +29,15 @@ import time
 import yaml
 
 from quad_sim.cli import (EXIT_DIVERGED, EXIT_FAIL, EXIT_OK, EXIT_SILENT, EXIT_USAGE, signal_name,
-                          UsageError, UsageParser)
-from quad_sim.config import (config_path, ConfigError, defaults, load_yaml, nest, ParamSpec,
-                             PLANT_SPECS, validate, VEHICLE_SPECS)
+                          UsageError)
+from quad_sim.config import config_path, ConfigError, load_yaml, nest, ParamSpec, validate
 
 NODES = ('bag_recorder', 'bsmc_controller', 'trajectory_generator', 'plant_sim')
 MODULES = {
-    'plant_sim': 'quad_sim.plant_node',
-    'bsmc_controller': 'quad_bsmc.controller_node',
-    'trajectory_generator': 'quad_sim.trajectory_node',
-    'bag_recorder': 'quad_sim.recorder_node',
+    'plant_sim': 'quad_sim.nodes.plant',
+    'bsmc_controller': 'quad_bsmc.nodes.controller',
+    'trajectory_generator': 'quad_sim.nodes.trajectory',
+    'bag_recorder': 'quad_sim.nodes.recorder',
 }
 EXIT_MEANING = {EXIT_USAGE: 'bad parameters', EXIT_SILENT: 'a peer went silent',
                 EXIT_DIVERGED: 'the vehicle diverged'}
@@ -57,104 +57,6 @@ RECORDING_SPECS = (
     ParamSpec('bag.size_margin', 'float', 'factor on the estimated bag size', '-', 1.0, 1e6),
     ParamSpec('bag.min_free', 'float', 'free space needed besides the bag', 'B', 0.0, 1e18),
 )
-
-
-def parse_args(argv):
-    """Parse the command line."""
-    ap = UsageParser(
-        prog='quad_bringup',
-        description='Fly a scenario through the four-node ROS 2 graph, record it, print metrics.')
-    ap.add_argument('--scenario', default='circle', help='scenario name (config/scenarios.yaml)')
-    ap.add_argument('--law', choices=('bsmc', 'smc', 'bsc'), help='control law (default: the '
-                    "scenario's)")
-    ap.add_argument('--mass', type=float, help='vehicle mass incl. payload [kg]')
-    ap.add_argument('--wind', type=float, help='wind scale [-] (0 = calm, 1 = the paper bounds)')
-    ap.add_argument('--duration', type=float, help='simulated time [s]')
-    ap.add_argument('--realtime', action='store_true',
-                    help='pace the plant by the wall clock instead of lockstep')
-    ap.add_argument('--realtime-factor', type=float, default=1.0, metavar='F',
-                    help='with --realtime: simulated seconds per wall second (below 1 for '
-                    'a machine that cannot keep up)')
-    ap.add_argument('--params-file', help='extra ROS parameter YAML for bsmc_controller '
-                    '(e.g. quad_tune output)')
-    ap.add_argument('--bag-dir', default='bags', help='folder in which the bag is created')
-    ap.add_argument('--bag-name', help='bag directory name (default: scenario_law_time)')
-    ap.add_argument('--domain-id', type=int, help='ROS_DOMAIN_ID (default: $ROS_DOMAIN_ID or 0)')
-    ap.add_argument('--timeout', type=float, default=5.0,
-                    help='lockstep: wall seconds without a command before the run stops')
-    ap.add_argument('--json', action='store_true', help='print the metrics as JSON')
-    ap.add_argument('--quiet', action='store_true', help="don't echo the nodes' logs")
-    ap.add_argument('--suite', metavar='NAME', help='run a whole suite of config/scenarios.yaml '
-                    "(e.g. 'paper') through the graph and write a report to --out")
-    ap.add_argument('--in-process', action='store_true',
-                    help='with --suite: fly the runs on the cores, without ROS (fast)')
-    ap.add_argument('--out', default=os.path.join('docs', 'results'),
-                    help='with --suite: report folder (README.md, results.json, figures/)')
-    ap.add_argument('--only', metavar='NAMES', help='with --suite: comma-separated runs, '
-                    'scenarios or groups to run (default: all)')
-    ap.add_argument('--no-figures', action='store_true', help='with --suite: skip the figures')
-    return ap.parse_args(argv)
-
-
-def build_run(args):
-    """
-    Check every input and return (scenario, per-node parameter dict).
-
-    :raises ConfigError: one line naming the file or option and the problem
-    """
-    from quad_bsmc.controllers import (check_consistency, CONTROLLER_SPECS, default_params)
-    from quad_sim.config import load_param_file
-    from quad_sim.scenarios import get_scenario
-    scn = get_scenario(args.scenario)
-    for opt, val, lo, hi in (('--mass', args.mass, 0.05, 100.0),
-                             ('--wind', args.wind, 0.0, 10.0),
-                             ('--duration', args.duration, 1e-3, 1e6),
-                             ('--timeout', args.timeout, 0.01, 3600.0),
-                             ('--realtime-factor', args.realtime_factor, 0.01, 100.0)):
-        if val is not None and not (lo <= val <= hi):
-            raise ConfigError(f'{opt}: {val!r} is outside [{lo:g}, {hi:g}]')
-    scn = scn.with_(law=args.law, mass=args.mass, wind_scale=args.wind,
-                    duration=args.duration)
-    veh = defaults(VEHICLE_SPECS, ('vehicle.yaml',), ('plant_sim',))
-    veh['vehicle.mass'] = scn.mass
-    veh['vehicle.tau_m'] = scn.tau_m
-    plant = defaults(PLANT_SPECS, ('vehicle.yaml',), ('plant_sim',))
-    ctrl = default_params()
-    ctrl.update(veh)
-    ctrl['law'] = scn.law
-    if args.params_file:
-        extra = load_param_file(args.params_file, ('bsmc_controller',))
-        typed = validate(CONTROLLER_SPECS, extra, args.params_file, require_all=False)
-        ctrl.update(typed)
-        if args.law:
-            ctrl['law'] = args.law
-    ctrl = validate(CONTROLLER_SPECS, ctrl, 'controller parameters')
-    why = check_consistency(ctrl)
-    if why:
-        raise ConfigError(f'controller parameters: {why}')
-    kind, _ = scn.trajectory_arrays()
-    scn.wind_arrays()
-    wm = scn.wind_model
-    plant_run = dict(veh, **plant)
-    plant_run.update({
-        'duration': scn.duration, 'lockstep': not args.realtime,
-        'realtime_factor': args.realtime_factor,
-        'command_timeout': args.timeout, 'wait_subscribers': 2,
-        'wind.scale': scn.wind_scale,
-        'odom_delay': scn.odom_delay,
-    })
-    for k, v in scn.odom_noise.items():
-        plant_run['odom_noise.' + k] = int(v) if k == 'seed' else float(v)
-    for k in ('amplitude', 'frequency', 'phase', 'gust_width', 'gust_x', 'gust_y', 'gust_z'):
-        plant_run['wind.' + k] = wm[k]
-    traj = {'trajectory.kind': scn.kind, 'duration': scn.duration,
-            'plant.dt': plant['plant.dt']}
-    for k, v in scn.shape.items():
-        traj['trajectory.' + k] = v
-    ctrl_run = dict(ctrl)
-    ctrl_run['plant.dt'] = plant['plant.dt']
-    return scn, {'plant_sim': plant_run, 'bsmc_controller': ctrl_run,
-                 'trajectory_generator': traj}
 
 
 def recording_figures():
@@ -471,26 +373,30 @@ def node_env(domain_id=None):
     return env
 
 
-def run_graph(args, scn, node_params, bag_path):
+def run_graph(run, node_params, bag_path, domain_id=None, quiet=False):
     """
     Run the graph; return (exit code, message, run info).
 
     The bag directory holds run_params.yaml (every node's parameters) and run_info.yaml.
     Nothing starts if the bag folder is unusable (exit 2).
+
+    :param run: what run_info.yaml records of the run: scenario, law, mass [kg], wind_scale,
+        duration [s] (simulated)
+    :param node_params: node name -> its flat parameters
+    :param domain_id: ROS_DOMAIN_ID of the nodes (None: the environment's)
+    :param quiet: do not echo the nodes' output
     """
-    info = {'scenario': scn.name, 'law': node_params['bsmc_controller']['law'],
-            'mass': scn.mass, 'wind_scale': scn.wind_scale, 'duration': scn.duration,
-            'diverged': False}
+    info = dict(run, diverged=False)
     parent = os.path.dirname(os.path.abspath(bag_path))
     params_path = os.path.join(parent, f'.{os.path.basename(bag_path)}.params.yaml')
     try:
-        check_bag_folder(parent, scn.duration)
+        check_bag_folder(parent, run['duration'])
         write_params(params_path, node_params, bag_path)
     except (UsageError, ConfigError) as exc:
         return EXIT_USAGE, str(exc), info
     except OSError as exc:
         return EXIT_USAGE, f'{params_path}: cannot write: {exc.strerror or exc}', info
-    graph = Graph(params_path, node_env(args.domain_id), args.quiet)
+    graph = Graph(params_path, node_env(domain_id), quiet)
     stopping = {'sig': None}
 
     def on_signal(signum, frame):
@@ -598,66 +504,3 @@ def recover_note(bag_path):
             'with the recorder')
 
 
-def print_metrics(m, as_json):
-    """Print the metrics as a table (or JSON)."""
-    if as_json:
-        print(json.dumps(m, indent=2))
-        return
-    axes = ('x', 'y', 'z', 'phi', 'theta', 'psi', 'total')
-    print('IAE  ' + ' '.join(f'{a:>9}' for a in axes))
-    print('     ' + ' '.join(f'{m["iae"][a]:9.4f}' for a in axes))
-    print(f'chattering index {m["chattering_index"]:.4g} (dt {m["dt"] * 1e3:g} ms), '
-          f'saturation fraction {m["saturation_fraction"]:.4f}, '
-          f'max rotor speed {m["max_rotor_speed"]:.1f} rad/s, '
-          f'duration {m["duration_s"]:.3f} s, diverged {m["diverged"]}')
-
-
-def main(argv=None):
-    """Run quad_bringup."""
-    args = parse_args(sys.argv[1:] if argv is None else argv)
-    if args.suite or args.in_process:
-        from quad_bsmc.suite import main_from_bringup
-        return main_from_bringup(args)
-    try:
-        scn, node_params = build_run(args)
-    except ConfigError as exc:
-        print(f'quad_bringup: {exc}', file=sys.stderr)
-        return EXIT_USAGE
-    stamp = datetime.datetime.now().strftime('%Y%m%d_%H%M%S')
-    name = args.bag_name or f'{scn.name}_{node_params["bsmc_controller"]["law"]}_{stamp}'
-    bag_path = os.path.abspath(os.path.join(args.bag_dir, name))
-    if os.path.exists(bag_path):
-        print(f'quad_bringup: {bag_path}: bag already exists', file=sys.stderr)
-        return EXIT_USAGE
-    if args.domain_id is not None and not 0 <= args.domain_id <= 232:
-        print('quad_bringup: --domain-id: must be in 0..232', file=sys.stderr)
-        return EXIT_USAGE
-    t0 = time.monotonic()
-    code, message, info = run_graph(args, scn, node_params, bag_path)
-    wall = time.monotonic() - t0
-    if message:
-        print(f'quad_bringup: {message}', file=sys.stderr, flush=True)
-    if not os.path.isdir(bag_path):
-        return code or EXIT_FAIL
-    print(f'bag: {bag_path}', flush=True)
-    from quad_bsmc.analysis import bag_metrics
-    from quad_sim.bag import BagError
-    try:
-        m = bag_metrics(bag_path, step_axes=(0, 1, 2) if scn.kind == 'setpoint' else (2,))
-    except (BagError, ValueError, OSError) as exc:
-        print(f'quad_bringup: cannot analyse {bag_path}: {exc}', file=sys.stderr)
-        return code or EXIT_FAIL
-    m['wall_time_s'] = wall
-    print(f'scenario {scn.name}, law {node_params["bsmc_controller"]["law"]}, mass '
-          f'{scn.mass:g} kg, wind {scn.wind_scale:g}: {m["duration_s"]:.3f} s simulated in '
-          f'{wall:.1f} s wall')
-    m['peak_rss_mib'] = info.get('peak_rss_mib', {})
-    if not args.json:
-        print('peak memory [MiB]: ' + ', '.join(f'{n} {v:g}' for n, v in
-                                                m['peak_rss_mib'].items()))
-    print_metrics(m, args.json)
-    return code
-
-
-if __name__ == '__main__':
-    sys.exit(main())

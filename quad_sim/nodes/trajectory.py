@@ -1,5 +1,5 @@
 """
-trajectory_generator: publishes the reference of MODEL.md 5 ahead of simulation time.
+trajectory_generator: publishes the reference of docs/MODEL.md 5 ahead of simulation time.
 
 reference (trajectory_msgs/MultiDOFJointTrajectory, transient-local): chunks of `horizon`
 points, one per step (plant.dt apart), header.stamp = time of the first point. A chunk is
@@ -23,7 +23,7 @@ from trajectory_msgs.msg import MultiDOFJointTrajectory
 
 from quad_sim.cli import EXIT_USAGE
 from quad_sim.config import ConfigError, config_path, defaults, ParamSpec, PLANT_SPECS, validate
-from quad_sim.frames import euler_to_quat
+from quad_sim.frames import euler_to_quat, step_time
 from quad_sim.messages import reference_msg, WORLD_FRAME
 from quad_sim.ros_common import (cdr_stamp_ns, CdrTemplate, current_values, DATA_QOS,
                                  declare_specs, flush_publishers, init_ros, LATCHED_QOS,
@@ -122,7 +122,7 @@ class TrajectoryNode(Node):
     def _rows(self, k0, n):
         rows = np.empty((n, N_REF))
         for i in range(n):
-            traj_eval(self.kind, self.tp, ((k0 + i) * self.dt_ns) * 1e-9, rows[i])
+            traj_eval(self.kind, self.tp, step_time(k0 + i, self.dt_ns), rows[i])
         return rows
 
     def _chunk_template(self):

@@ -1,8 +1,8 @@
 """
 Benchmark of the batch simulator and the GA protocol (issue 4), printed in one run:
 
-    python -m quad_bsmc.bench_ga            # figures + one GA run (about 1-2 min)
-    python -m quad_bsmc.bench_ga --full     # + the 20-run protocol -> config/tuned_bsmc.yaml
+    python -m quad_bsmc.apps.bench_ga            # figures + one GA run (about 1-2 min)
+    python -m quad_bsmc.apps.bench_ga --full     # + the 20-run protocol -> config/tuned_bsmc.yaml
 
 Figures: single-vehicle closed-loop steps/s (the serial core of quad_bsmc.batch, and the
 logging reference loop closed_loop.run for comparison); batch vehicle-steps/s with 50 and
@@ -22,18 +22,19 @@ import time
 
 import numpy as np
 
-from quad_bsmc import batch, closed_loop, tune
+from quad_bsmc import batch, closed_loop
+from quad_bsmc.apps import tune
 from quad_bsmc import control_core as cc
 from quad_bsmc import ga as G
 from quad_bsmc.controllers import default_params, gain_array
 from quad_sim import model as qm
 from quad_sim.config import config_path, defaults, PLANT_SPECS, VEHICLE_SPECS
 from quad_sim.disturbances import wind_eval
-from quad_sim.frames import N_ODOM, odom_to_state, state_to_odom, yaw_roundtrip
+from quad_sim.frames import N_ODOM, odom_to_state, state_to_odom, step_time, yaw_roundtrip
 from quad_sim.scenarios import get_scenario
 from quad_sim.trajectories import N_REF, R_PSI, traj_eval
 
-PAPER_CIRCLE_IAE = 2.5941   # total IAE of BSMC on the circle, paper Table 5 (MODEL.md 5.2)
+PAPER_CIRCLE_IAE = 2.5941   # total IAE of BSMC on the circle, paper Table 5 (docs/MODEL.md 5.2)
 
 
 def best_of(fn, reps):
@@ -73,7 +74,7 @@ def solve_ivp_loop(su, g, n_steps):
     for k in range(n_steps):
         if qm.diverged(s, su.div_angle, su.div_pos):
             return iae, k
-        t = (k * dt_ns) * 1e-9
+        t = step_time(k, dt_ns)
         wind_eval(su.wp, t, d)
         state_to_odom(s, model, o)
         odom_to_state(o, meas)
@@ -111,7 +112,7 @@ def circle_iae(problem, x, duration):
 
 def main(argv=None):
     """Print the figures; with --full also run the 20-run protocol."""
-    ap = argparse.ArgumentParser(prog='python -m quad_bsmc.bench_ga', description=__doc__,
+    ap = argparse.ArgumentParser(prog='python -m quad_bsmc.apps.bench_ga', description=__doc__,
                                  formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument('--full', action='store_true',
                     help='run the 20-run protocol and write config/tuned_bsmc.yaml')

@@ -1,0 +1,152 @@
+"""
+quad_bringup: start plant_sim, bsmc_controller, trajectory_generator and bag_recorder as four
+processes, fly a scenario, stop them all, print the metrics read back from the bag.
+
+This is the command line: it checks every input, turns the scenario into each node's
+parameters (build_run) and hands them to the process supervisor, quad_sim.graph.run_graph
+(which documents the faults and exit codes); --suite runs quad_bsmc.apps.suite.
+
+Exit codes: 0 done, 1 a node failed (named on stderr), 2 bad input or an unusable bag folder,
+4 the vehicle diverged, 128 + N when stopped by signal N (130 SIGINT, 143 SIGTERM).
+"""
+
+import datetime
+import json
+import os
+import sys
+import time
+
+from quad_bsmc.analysis import bag_metrics
+from quad_bsmc.run_setup import node_params, run_of
+from quad_bsmc.apps.suite import main_from_bringup
+from quad_sim.bag import BagError
+from quad_sim.cli import EXIT_FAIL, EXIT_USAGE, UsageParser
+from quad_sim.config import ConfigError, load_param_file
+from quad_sim.graph import run_graph
+from quad_sim.scenarios import get_scenario
+
+
+def parse_args(argv):
+    """Parse the command line."""
+    ap = UsageParser(
+        prog='quad_bringup',
+        description='Fly a scenario through the four-node ROS 2 graph, record it, print metrics.')
+    ap.add_argument('--scenario', default='circle', help='scenario name (config/scenarios.yaml)')
+    ap.add_argument('--law', choices=('bsmc', 'smc', 'bsc'), help='control law (default: the '
+                    "scenario's)")
+    ap.add_argument('--mass', type=float, help='vehicle mass incl. payload [kg]')
+    ap.add_argument('--wind', type=float, help='wind scale [-] (0 = calm, 1 = the paper bounds)')
+    ap.add_argument('--duration', type=float, help='simulated time [s]')
+    ap.add_argument('--realtime', action='store_true',
+                    help='pace the plant by the wall clock instead of lockstep')
+    ap.add_argument('--realtime-factor', type=float, default=1.0, metavar='F',
+                    help='with --realtime: simulated seconds per wall second (below 1 for '
+                    'a machine that cannot keep up)')
+    ap.add_argument('--params-file', help='extra ROS parameter YAML for bsmc_controller '
+                    '(e.g. quad_tune output)')
+    ap.add_argument('--bag-dir', default='bags', help='folder in which the bag is created')
+    ap.add_argument('--bag-name', help='bag directory name (default: scenario_law_time)')
+    ap.add_argument('--domain-id', type=int, help='ROS_DOMAIN_ID (default: $ROS_DOMAIN_ID or 0)')
+    ap.add_argument('--timeout', type=float, default=5.0,
+                    help='lockstep: wall seconds without a command before the run stops')
+    ap.add_argument('--json', action='store_true', help='print the metrics as JSON')
+    ap.add_argument('--quiet', action='store_true', help="don't echo the nodes' logs")
+    ap.add_argument('--suite', metavar='NAME', help='run a whole suite of config/scenarios.yaml '
+                    "(e.g. 'paper') through the graph and write a report to --out")
+    ap.add_argument('--in-process', action='store_true',
+                    help='with --suite: fly the runs on the cores, without ROS (fast)')
+    ap.add_argument('--out', default=os.path.join('docs', 'results'),
+                    help='with --suite: report folder (README.md, results.json, figures/)')
+    ap.add_argument('--only', metavar='NAMES', help='with --suite: comma-separated runs, '
+                    'scenarios or groups to run (default: all)')
+    ap.add_argument('--no-figures', action='store_true', help='with --suite: skip the figures')
+    return ap.parse_args(argv)
+
+
+def build_run(args):
+    """
+    Check every input and return (scenario, per-node parameter dict).
+
+    :raises ConfigError: one line naming the file or option and the problem
+    """
+    scn = get_scenario(args.scenario)
+    for opt, val, lo, hi in (('--mass', args.mass, 0.05, 100.0),
+                             ('--wind', args.wind, 0.0, 10.0),
+                             ('--duration', args.duration, 1e-3, 1e6),
+                             ('--timeout', args.timeout, 0.01, 3600.0),
+                             ('--realtime-factor', args.realtime_factor, 0.01, 100.0)):
+        if val is not None and not (lo <= val <= hi):
+            raise ConfigError(f'{opt}: {val!r} is outside [{lo:g}, {hi:g}]')
+    scn = scn.with_(law=args.law, mass=args.mass, wind_scale=args.wind,
+                    duration=args.duration)
+    overrides = {}
+    if args.params_file:
+        overrides = load_param_file(args.params_file, ('bsmc_controller',))
+    return scn, node_params(scn, overrides, args.params_file or '', law=args.law,
+                            lockstep=not args.realtime, realtime_factor=args.realtime_factor,
+                            command_timeout=args.timeout)
+
+
+
+
+def print_metrics(m, as_json):
+    """Print the metrics as a table (or JSON)."""
+    if as_json:
+        print(json.dumps(m, indent=2))
+        return
+    axes = ('x', 'y', 'z', 'phi', 'theta', 'psi', 'total')
+    print('IAE  ' + ' '.join(f'{a:>9}' for a in axes))
+    print('     ' + ' '.join(f'{m["iae"][a]:9.4f}' for a in axes))
+    print(f'chattering index {m["chattering_index"]:.4g} (dt {m["dt"] * 1e3:g} ms), '
+          f'saturation fraction {m["saturation_fraction"]:.4f}, '
+          f'max rotor speed {m["max_rotor_speed"]:.1f} rad/s, '
+          f'duration {m["duration_s"]:.3f} s, diverged {m["diverged"]}')
+
+
+def main(argv=None):
+    """Run quad_bringup."""
+    args = parse_args(sys.argv[1:] if argv is None else argv)
+    if args.suite or args.in_process:
+        return main_from_bringup(args)
+    try:
+        scn, node_params = build_run(args)
+    except ConfigError as exc:
+        print(f'quad_bringup: {exc}', file=sys.stderr)
+        return EXIT_USAGE
+    stamp = datetime.datetime.now().strftime('%Y%m%d_%H%M%S')
+    name = args.bag_name or f'{scn.name}_{node_params["bsmc_controller"]["law"]}_{stamp}'
+    bag_path = os.path.abspath(os.path.join(args.bag_dir, name))
+    if os.path.exists(bag_path):
+        print(f'quad_bringup: {bag_path}: bag already exists', file=sys.stderr)
+        return EXIT_USAGE
+    if args.domain_id is not None and not 0 <= args.domain_id <= 232:
+        print('quad_bringup: --domain-id: must be in 0..232', file=sys.stderr)
+        return EXIT_USAGE
+    t0 = time.monotonic()
+    code, message, info = run_graph(run_of(scn, node_params), node_params, bag_path,
+                                    args.domain_id, args.quiet)
+    wall = time.monotonic() - t0
+    if message:
+        print(f'quad_bringup: {message}', file=sys.stderr, flush=True)
+    if not os.path.isdir(bag_path):
+        return code or EXIT_FAIL
+    print(f'bag: {bag_path}', flush=True)
+    try:
+        m = bag_metrics(bag_path, step_axes=(0, 1, 2) if scn.kind == 'setpoint' else (2,))
+    except (BagError, ValueError, OSError) as exc:
+        print(f'quad_bringup: cannot analyse {bag_path}: {exc}', file=sys.stderr)
+        return code or EXIT_FAIL
+    m['wall_time_s'] = wall
+    print(f'scenario {scn.name}, law {node_params["bsmc_controller"]["law"]}, mass '
+          f'{scn.mass:g} kg, wind {scn.wind_scale:g}: {m["duration_s"]:.3f} s simulated in '
+          f'{wall:.1f} s wall')
+    m['peak_rss_mib'] = info.get('peak_rss_mib', {})
+    if not args.json:
+        print('peak memory [MiB]: ' + ', '.join(f'{n} {v:g}' for n, v in
+                                                m['peak_rss_mib'].items()))
+    print_metrics(m, args.json)
+    return code
+
+
+if __name__ == '__main__':
+    sys.exit(main())

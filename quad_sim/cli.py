@@ -67,6 +67,12 @@ def split_ros_args(argv):
     return argv, []
 
 
+def ready_line(node):
+    """Return the line a node prints on stdout once it is set up and spinning (its kernels
+    compiled, its publishers and subscriptions created): quad_sim.graph waits for it."""
+    return f'{node}: ready'
+
+
 def about(path, why):
     """Return the one line 'PATH: WHY', naming the path once even if why already starts with
     it (the bag reader's errors do)."""

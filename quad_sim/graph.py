@@ -28,8 +28,8 @@ import time
 
 import yaml
 
-from quad_sim.cli import (EXIT_DIVERGED, EXIT_FAIL, EXIT_OK, EXIT_SILENT, EXIT_USAGE, signal_name,
-                          UsageError)
+from quad_sim.cli import (EXIT_DIVERGED, EXIT_FAIL, EXIT_OK, EXIT_SILENT, EXIT_USAGE,
+                          ready_line, signal_name, UsageError)
 from quad_sim.config import config_path, ConfigError, load_yaml, nest, ParamSpec, validate
 
 NODES = ('bag_recorder', 'bsmc_controller', 'trajectory_generator', 'plant_sim')
@@ -44,6 +44,7 @@ EXIT_MEANING = {EXIT_USAGE: 'bad parameters', EXIT_SILENT: 'a peer went silent',
 EXIT_SIGNAL_BASE = 128  # stopped by signal N: exit 128 + N (the shell's convention)
 POLL_PERIOD = 0.05      # [s] wall time between checks of the processes
 RECORDER_START_TIMEOUT = 30.0  # [s] wall time for bag_recorder to open its bag
+READY_TIMEOUT = 120.0  # [s] wall time for the controller and the generator to say they are ready
 # [s] wall time a node gets to stop after SIGINT before it is killed: a node waits up to 5 s
 # (ros_common.flush_publishers) for acknowledgements, which a killed subscriber never sends
 STOP_TIMEOUT = 15.0
@@ -413,9 +414,27 @@ def run_graph(run, node_params, bag_path, domain_id=None, quiet=False):
                 f'no bag after {RECORDER_START_TIMEOUT:g} s' if rc is None else f'exit {rc}')
             return (EXIT_USAGE if rc == EXIT_USAGE else EXIT_FAIL,
                     f'bag_recorder failed: {why}', info)
+        # the plant starts once its peers are up: their start-up (numba kernels loaded or
+        # compiled, seconds on a busy machine) is not counted against the plant's discovery
+        # timeout (a controller 10 s late to start made it exit 3 on a loaded machine)
+        peers = ('bsmc_controller', 'trajectory_generator')
         if stopping['sig'] is None:
-            for n in ('bsmc_controller', 'trajectory_generator', 'plant_sim'):
+            for n in peers:
                 graph.start(n)
+        for n in peers:
+            if stopping['sig'] is not None:
+                break
+            if not graph.wait_line(n, ready_line(n), READY_TIMEOUT,
+                                   abort=lambda: stopping['sig'] is not None):
+                if stopping['sig'] is not None:
+                    break
+                rc = graph.poll(n)
+                why = graph.last_lines(n) or (
+                    f'not ready after {READY_TIMEOUT:g} s' if rc is None else f'exit {rc}')
+                return (EXIT_USAGE if rc == EXIT_USAGE else EXIT_FAIL, f'{n} failed: {why}',
+                        info)
+        if stopping['sig'] is None:
+            graph.start('plant_sim')
         while True:
             if stopping['sig'] is not None:
                 code = EXIT_SIGNAL_BASE + stopping['sig']

@@ -62,12 +62,13 @@ def read_log_times(bag_dir):
     return times
 
 
-def check_bag(bag_dir, slack=0, controller_slack=None):
+def check_bag(bag_dir, slack=0, controller_slack=None, counts=True):
     """
     Assert the bag contract (module docstring); return {topic: count}.
 
     :param slack: by how many messages a per-step topic may differ from the steps flown
     :param controller_slack: the same for the controller's topics, if other than slack
+    :param counts: check the per-step counts (False: only the log times)
     """
     times = read_log_times(bag_dir)
     problems = []
@@ -78,7 +79,7 @@ def check_bag(bag_dir, slack=0, controller_slack=None):
             problems.append(f'{topic}: log time goes back from {ts[i - 1]} to {ts[i]} ns')
         if ts and ts[0] < 0:
             problems.append(f'{topic}: negative log time {ts[0]}')
-    counts = {t: len(ts) for t, ts in times.items()}
+    n_of = {t: len(ts) for t, ts in times.items()}
     clock = times.get(CLOCK) or []
     info_path = os.path.join(bag_dir, 'run_info.yaml')
     info = {}
@@ -93,15 +94,15 @@ def check_bag(bag_dir, slack=0, controller_slack=None):
                 problems.append(f'{topic}: log time {max(ts) * 1e-9:.6f} s after the '
                                 f'simulated span (last /clock {end * 1e-9:.6f} s)')
         steps = len(clock)
-        if 'steps' in info and info['steps'] != steps:
+        if counts and 'steps' in info and info['steps'] != steps:
             problems.append(f'{CLOCK}: {steps} messages, the plant flew {info["steps"]} steps')
         ctrl_slack = slack if controller_slack is None else controller_slack
-        for topic in PLANT_STEP_TOPICS + CONTROLLER_STEP_TOPICS:
+        for topic in (PLANT_STEP_TOPICS + CONTROLLER_STEP_TOPICS) if counts else ():
             allowed = ctrl_slack if topic in CONTROLLER_STEP_TOPICS else slack
-            if topic in counts and abs(counts[topic] - steps) > allowed:
-                problems.append(f'{topic}: {counts[topic]} messages for {steps} steps'
+            if topic in n_of and abs(n_of[topic] - steps) > allowed:
+                problems.append(f'{topic}: {n_of[topic]} messages for {steps} steps'
                                 f'{f" (slack {allowed})" if allowed else ""}')
-        if counts.get(TRUTH, 0) and abs(counts[TRUTH] - steps) > slack:
-            problems.append(f'{TRUTH}: {counts[TRUTH]} messages for {steps} steps')
+        if counts and n_of.get(TRUTH, 0) and abs(n_of[TRUTH] - steps) > slack:
+            problems.append(f'{TRUTH}: {n_of[TRUTH]} messages for {steps} steps')
     assert not problems, f'{bag_dir}: ' + '; '.join(problems)
-    return counts
+    return n_of

@@ -39,7 +39,7 @@ from nav_msgs.msg import Odometry
 from quad_bsmc import control_core as cc
 from quad_bsmc.controllers import (check_consistency, CONTROLLER_NODE, CONTROLLER_SPECS,
                                    Controller, default_params)
-from quad_sim.cli import EXIT_USAGE
+from quad_sim.cli import EXIT_USAGE, ready_line
 from quad_sim.config import ConfigError, PLANT_SPECS, validate, defaults
 from quad_sim.frames import N_ODOM, O_QUAT, odom_to_state, quat_to_euler
 from quad_sim.messages import FIELD_LIMIT, odom_array, odom_problem, reference_rows
@@ -363,6 +363,7 @@ def main(args=None):
     try:
         node = ControllerNode()
         executor = make_executor(node)
+        print(ready_line(CONTROLLER_NODE), flush=True)
         spin_until_stopped(executor, stop)
     except ConfigError as exc:
         print(f'bsmc_controller: {exc}', file=sys.stderr)

@@ -8,8 +8,9 @@ stamp [ns] (header.stamp, Clock.clock, controller_state's stamp_s field), everyt
 (a node on the wall clock) is logged at that clock too and reported. Chunks are flushed at
 least every simulated second, so a killed recorder loses at most about one second;
 SIGINT/SIGTERM print "bag_recorder: stopping on SIGTERM ..." at once (quad_bringup stops the
-run when it reads it), drain what DDS still holds (until nothing arrives for drain_time, at
-most drain_max) and close the bag properly (summary, metadata.yaml).
+run when it reads it), drain what DDS still holds (until nothing arrives for drain_time and
+the producers are gone or the per-step topics whole, at most drain_max) and close the bag
+properly (summary, metadata.yaml).
 
 Exit codes: 0 stopped and the bag closed, 1 a disk write failed during the run (one line
 naming the file and the cause; the bag is left unfinished and is recovered up to the last
@@ -166,12 +167,40 @@ class RecorderNode(Node):
         return cb
 
     def drain(self, executor):
-        """Take what DDS still holds until nothing arrives for drain_time [s], at most
-        drain_max [s] (producers that go on publishing would keep it draining forever)."""
+        """
+        Take what DDS still holds, for at most drain_max [s]: until nothing has arrived for
+        drain_time [s] and nothing more can come, because every publisher of a recorded data
+        topic is gone (a producer stops only after its reliable publishers were acknowledged,
+        or gave up) or the per-step topics are whole (caught_up). A quiet spell alone is not
+        enough: a sample dropped by an overflowing shared-memory port comes again only at its
+        writer's next heartbeat, and a loaded 2-core machine showed the bag of a SIGTERMed
+        recorder with /rotor_speeds 350 steps behind /odom after a 0.5 s quiet drain.
+        """
         end = time.monotonic() + self.drain_max
-        while (time.monotonic() - self.last_rx_wall < self.drain_time
-               and time.monotonic() < end and self.write_error is None):
+        while time.monotonic() < end and self.write_error is None:
+            if (time.monotonic() - self.last_rx_wall >= self.drain_time
+                    and (self.producers_gone() or self.caught_up())):
+                return
             executor.spin_once(timeout_sec=0.05)
+
+    def producers_gone(self):
+        """Return True if no publisher is left on any recorded topic but /parameter_events."""
+        return all(s.get_publisher_count() == 0 for s in self.subs
+                   if s.topic_name != '/parameter_events')
+
+    def caught_up(self):
+        """
+        Return True if the per-step topics are whole: the plant's odom, /clock and
+        disturbance equal (ground_truth too, if any), its rotor_speeds equal or one behind
+        (the last state's answer had not come), the controller's three topics equal.
+        """
+        n = {t: self.writer.counts.get(self.resolve_topic_name(t), 0) for t in (
+            'odom', '/clock', 'disturbance', 'ground_truth', 'rotor_speeds', 'rotor_cmd',
+            'attitude_reference', 'controller_state')}
+        k = n['odom']
+        return (n['/clock'] == n['disturbance'] == k and n['ground_truth'] in (0, k)
+                and n['rotor_speeds'] in (k, k - 1)
+                and n['rotor_cmd'] == n['attitude_reference'] == n['controller_state'])
 
     def write_failure(self):
         """Return the one line reporting a failed disk write and what the bag still holds."""

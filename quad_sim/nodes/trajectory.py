@@ -21,7 +21,7 @@ from rclpy.serialization import deserialize_message
 from rosgraph_msgs.msg import Clock
 from trajectory_msgs.msg import MultiDOFJointTrajectory
 
-from quad_sim.cli import EXIT_USAGE
+from quad_sim.cli import EXIT_USAGE, ready_line
 from quad_sim.config import ConfigError, config_path, defaults, ParamSpec, PLANT_SPECS, validate
 from quad_sim.frames import euler_to_quat, step_time
 from quad_sim.messages import reference_msg, WORLD_FRAME
@@ -204,6 +204,7 @@ def main(args=None):
     try:
         node = TrajectoryNode()
         executor = make_executor(node)
+        print(ready_line(NODE_NAME), flush=True)
         spin_batched(executor, stop, lambda: node.clocks, BATCH_PERIOD)
     except ConfigError as exc:
         print(f'trajectory_generator: {exc}', file=sys.stderr)

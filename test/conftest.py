@@ -32,7 +32,8 @@ def _bag_contract(request):
     for bag in bag_dirs(tmp_path):
         _SEEN.add(bag)
         if not opts.get('skip'):
-            check_bag(bag, slack=opts.get('slack', 0), counts=opts.get('counts', True))
+            check_bag(bag, slack=opts.get('slack', 0), counts=opts.get('counts', True),
+                      controller_slack=opts.get('controller_slack'))
 
 
 @pytest.fixture(scope='session', autouse=True)

@@ -292,13 +292,14 @@ RESEND_S = 3.0      # [s] wall: Fast DDS's default heartbeat period of a reliabl
 MAX_LOCKSTEP_RATE = 3.0  # [-] simulated s per wall s a lockstep run reaches here (1.8 measured)
 
 
-def check_steps(stamps, recovered=False, frozen_controller=False):
+def check_steps(stamps, recovered=False, frozen_controller=False, killed_controller=False):
     """Check the per-step topics: every step from 0 on once, and the counts of a cut
     anywhere in a step (odom of step k, then rotor_cmd k, then rotor_speeds k) or, in a bag
     recovered up to its last complete chunk, ends within CHUNK_SKEW_S (the recorder takes the
     topics in bursts); return the number of applied steps. A controller frozen (SIGSTOP)
     right after its last command reached the plant may never deliver it to the recorder: one
-    rotor_cmd fewer is then allowed."""
+    rotor_cmd fewer is then allowed. A controller killed mid-run loses with it what it had
+    published and the recorder had not received yet: up to RESEND_S on a loaded machine."""
     n = len(stamps['/rotor_speeds'])
     counts = {t: len(v) for t, v in stamps.items()}
     for topic in STEP_TOPICS:
@@ -308,11 +309,13 @@ def check_steps(stamps, recovered=False, frozen_controller=False):
         skew = CHUNK_SKEW_S + RESEND_S * MAX_LOCKSTEP_RATE  # [s] simulated, see RESEND_S
         assert max(counts.values()) - min(counts.values()) <= skew / DT, counts
     else:
-        assert n - frozen_controller <= counts['/rotor_cmd'] <= counts['/odom'] <= n + 1, counts
+        lag = int(RESEND_S * MAX_LOCKSTEP_RATE / DT) if killed_controller else 0
+        assert (n - frozen_controller - lag <= counts['/rotor_cmd'] <= counts['/odom'] <= n + 1
+                ), counts
     return n
 
 
-def check_complete_bag(bag, recovered=False, frozen_controller=False):
+def check_complete_bag(bag, recovered=False, frozen_controller=False, killed_controller=False):
     """A closed (or recovered) bag: metadata.yaml, rosbags reads every message, the counts
     agree with metadata.yaml, the per-step topics are whole; return the number of applied
     steps."""
@@ -321,7 +324,7 @@ def check_complete_bag(bag, recovered=False, frozen_controller=False):
     declared = metadata_counts(bag)
     assert {t: c for t, c in declared.items() if c} == counted
     assert {t: c for t, c in meta.items() if c} == counted
-    return check_steps(stamps, recovered, frozen_controller)
+    return check_steps(stamps, recovered, frozen_controller, killed_controller)
 
 
 def check_nothing_left(run):
@@ -342,7 +345,9 @@ def report(name, **figures):
 
 # -- 1. a controller killed in lockstep ---------------------------------------------------
 
-@pytest.mark.bag_contract(slack=2, reason='the state the killed controller never answered, and its last controller_state, lost with it')
+@pytest.mark.bag_contract(slack=1, controller_slack=int(RESEND_S * MAX_LOCKSTEP_RATE / DT),
+                          reason='the plant stops one state after the kill; the controller '
+                          'loses with it what the recorder had not received yet')
 def test_controller_killed_mid_flight_stops_the_run(tmp_path):
     """Given a lockstep flight under way, when bsmc_controller is SIGKILLed, then
     quad_bringup names it, stops every other process and exits 1 within STOP_TIMEOUT; no
@@ -357,7 +362,7 @@ def test_controller_killed_mid_flight_stops_the_run(tmp_path):
             in text
         assert 'Traceback' not in text
         check_nothing_left(run)
-        n = check_complete_bag(run.bag)
+        n = check_complete_bag(run.bag, killed_controller=True)
         assert n >= seen - 1
         assert plant_stopped_at(run) == pytest.approx(n * DT, abs=1e-9)
         from quad_bsmc.analysis import load_run
@@ -367,7 +372,7 @@ def test_controller_killed_mid_flight_stops_the_run(tmp_path):
         # and it says so
         k = len(data.t)
         assert np.allclose(data.t, np.arange(k) * DT) and np.all(np.isfinite(data.meas))
-        assert 0 <= (n - k) * DT <= 1.0
+        assert 0 <= (n - k) * DT <= 1.0 + RESEND_S * MAX_LOCKSTEP_RATE
         lost = rosbags_counts(run.bag)[0]['/odom'] - k   # states the controller never answered
         assert lost >= 1 and data.warning == (
             f'{lost} odometry steps without the controller topics of the same stamp are not '

@@ -33,6 +33,7 @@ def test_wall_clock_tool_setting_parameters_mid_run_keeps_the_bag_on_sim_time(tm
     simulation time they arrived, metadata.yaml spans the flight, quad_analyze lists the
     changes inside it, and quad_bag_play --start beyond the flight is refused."""
     import rclpy
+    from rclpy.duration import Duration
     from rclpy.parameter import Parameter
     from rosgraph_msgs.msg import Clock
     dom = domain(12)
@@ -59,6 +60,9 @@ def test_wall_clock_tool_setting_parameters_mid_run_keeps_the_bag_on_sim_time(tm
         assert clocks and node.count_subscribers('/parameter_events') >= 1, proc.poll()
         for value in (2.0, 3.0, 4.0):
             assert node.set_parameters([Parameter('gain', value=value)])[0].successful
+        # the event: the recorder has every change (a publisher destroyed before that would
+        # lose what is not delivered yet)
+        assert node._parameter_event_publisher.wait_for_all_acked(Duration(seconds=30))
         executor.shutdown()
         node.destroy_node()
     finally:

@@ -10,7 +10,7 @@ export ROS_LOG_DIR ?= $(CURDIR)/.ros_log
 export AMENT_PREFIX_PATH := $(VENV)$(if $(AMENT_PREFIX_PATH),:$(AMENT_PREFIX_PATH),)
 export NUMBA_CACHE_DIR ?= $(CURDIR)/.numba_cache
 export MPLBACKEND ?= Agg
-SOURCES := $(shell find quad_sim quad_bsmc config -name '*.py' -o -name '*.yaml') setup.py setup.cfg package.xml resource/quad_bsmc
+SOURCES := $(shell find quad_sim quad_bsmc config -name '*.py' -o -name '*.yaml' -o -name '*.xml') setup.py setup.cfg package.xml resource/quad_bsmc
 
 .PHONY: setup demo test bench clean
 setup: $(VENV)/.installed

@@ -5,7 +5,9 @@ The contract every bag the tests make must keep, checked with readers we did not
   order, and inside [0, last /clock + MAX_LEAD_NS]; a bag of a flight that finished
   (run_info.yaml has `steps`) ends at its last step exactly.
 - Every per-step topic holds one message per step flown (the /clock count, and run_info's
-  `steps` when the plant reported it), except where a test says why not (`slack`).
+  `steps` when the plant reported it); the answers to the last state (rotor_cmd, the applied
+  rotor_speeds, ...) may be one short in a run stopped mid-step; beyond that only where a
+  test says why (`slack`).
 
 conftest.py applies check_bag to every bag under a test's tmp_path after the test, unless the
 test is marked `bag_contract(skip=REASON)` (it breaks the contract on purpose) or relaxes it
@@ -22,8 +24,10 @@ from mcap.stream_reader import StreamReader
 from quad_sim.log_time import MAX_LEAD_NS
 
 CLOCK = '/clock'
-# one message per step: the plant's outputs, and the controller's answers in lockstep
-PLANT_STEP_TOPICS = ('/odom', '/rotor_speeds', '/disturbance')
+# one message per step: the plant's state outputs, and the answers to them (the controller's
+# command and what the plant applied), which a run stopped mid-step leaves one behind
+PLANT_STEP_TOPICS = ('/odom', '/disturbance')
+ANSWER_TOPICS = ('/rotor_speeds',)
 CONTROLLER_STEP_TOPICS = ('/rotor_cmd', '/attitude_reference', '/controller_state')
 # the plant's true state: one per step when odometry is noisy or delayed, else none
 TRUTH = '/ground_truth'
@@ -97,9 +101,12 @@ def check_bag(bag_dir, slack=0, controller_slack=None, counts=True):
         if counts and 'steps' in info and info['steps'] != steps:
             problems.append(f'{CLOCK}: {steps} messages, the plant flew {info["steps"]} steps')
         ctrl_slack = slack if controller_slack is None else controller_slack
-        for topic in (PLANT_STEP_TOPICS + CONTROLLER_STEP_TOPICS) if counts else ():
+        topics = PLANT_STEP_TOPICS + ANSWER_TOPICS + CONTROLLER_STEP_TOPICS
+        for topic in topics if counts else ():
             allowed = ctrl_slack if topic in CONTROLLER_STEP_TOPICS else slack
-            if topic in n_of and abs(n_of[topic] - steps) > allowed:
+            behind = 0 if topic in PLANT_STEP_TOPICS or 'steps' in info else 1
+            if topic in n_of and not (steps - allowed - behind <= n_of[topic]
+                                      <= steps + allowed):
                 problems.append(f'{topic}: {n_of[topic]} messages for {steps} steps'
                                 f'{f" (slack {allowed})" if allowed else ""}')
         if counts and n_of.get(TRUTH, 0) and abs(n_of[TRUTH] - steps) > slack:

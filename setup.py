@@ -9,7 +9,7 @@ PACKAGE = 'quad_bsmc'
 setup(
     name=PACKAGE,
     version='0.1.0',
-    packages=['quad_sim', 'quad_bsmc'],
+    packages=['quad_sim', 'quad_sim.bag', 'quad_bsmc'],
     data_files=[
         ('share/ament_index/resource_index/packages', ['resource/' + PACKAGE]),
         ('share/' + PACKAGE, ['package.xml']),

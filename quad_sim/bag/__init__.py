@@ -15,10 +15,10 @@ loses at most about one chunk (by default about one second of simulation time).
 to the damage and says so in :attr:`BagReader.warning`; :func:`recover_bag` rewrites it into a
 complete bag that every reader opens.
 
-Modules, each using only those above it: ``errors`` (BagError), ``definitions`` (message
+Modules, each using only those before it: ``errors`` (BagError), ``definitions`` (message
 definitions and type hashes), ``metadata`` (QoS YAML, metadata.yaml), ``writer``
-(BagWriter), ``scan`` (validating one MCAP file), ``reader`` (BagReader), ``recovery``
-(write_metadata, recover_bag).
+(BagWriter), ``chunk`` (one Chunk record read, checked and walked), ``scan`` (validating one
+MCAP file), ``reader`` (BagReader), ``recovery`` (write_metadata, recover_bag).
 """
 
 from quad_sim.bag.definitions import message_definition, type_description_hash

@@ -4,15 +4,14 @@ import heapq
 import operator
 import os
 import re
-import struct
 
 import yaml
 
+from quad_sim.bag.chunk import _Malformed, _walk_chunk, load_chunk
 from quad_sim.bag.definitions import _prefixes, _type_hash_cached
 from quad_sim.bag.errors import BagError
 from quad_sim.bag.metadata import _FileInfo, _TopicInfo
-from quad_sim.bag.scan import _decompress_chunk, _Malformed, _OP_CHUNK, _REC_HEAD
-from quad_sim.bag.scan import _scan_file, _walk_chunk
+from quad_sim.bag.scan import scan_file
 from quad_sim.log_time import check_span as _check_span
 
 
@@ -113,9 +112,15 @@ class BagReader:
             except OSError as exc:
                 raise BagError(f'cannot open bag file {path}: {exc.strerror}') from None
         self._scans = []
-        done = 0
+        done = high = 0
+
+        def report(pos):    # bytes of the current file scanned; never reported backwards
+            nonlocal high
+            if progress is not None and done + pos > high:
+                high = done + pos
+                progress(high, total)
         for index, path in enumerate(files):
-            scan = _scan_file(path, index, progress, done, total)
+            scan = scan_file(path, index, report)
             done += scan.size
             if scan.damage_kind and not recover:
                 hint = ('; open it with recover=True or run recover_bag'
@@ -214,22 +219,22 @@ class BagReader:
                 return [(log_time, channel_id, data)]
             return []
         try:
-            stream.seek(segment.offset)
-            head = stream.read(9)
-            opcode, length = _REC_HEAD.unpack(head)
-            body = stream.read(length)
-            if opcode != _OP_CHUNK or len(body) != length:
-                raise _Malformed('record changed')
-            raw = _decompress_chunk(body)
-            items = _walk_chunk(raw, scan.schemas, scan.channels, register=False,
-                                want=want, with_data=True)
-        except (_Malformed, struct.error, OSError) as exc:
+            items = _walk_chunk(load_chunk(stream, segment.offset), scan.schemas,
+                                scan.channels, register=False, want=want, with_data=True)
+        except (_Malformed, OSError) as exc:
             raise BagError(f'{scan.path}: chunk at offset {segment.offset} unreadable on '
                            f'second read (file changed since opened?): {exc}') from None
         return items
 
     def _iter(self, topics=None):
         """Yield (log_time, file_index, channel_id, data) in log-time order.
+
+        The chunks found by the scan are merged here rather than by mcap's
+        SeekingReader.iter_messages: on a 50 s bag (350 556 messages) that takes 5.4 s of CPU
+        in log-time order (2.9 s in file order) against 0.94 s here, orders one file only,
+        and cannot read a file without a summary (writer killed): its get_summary raises
+        RecordLengthLimitExceeded, and NonSeekingReader, asked for log-time order, sorts the
+        whole file in memory and raises EndOfFile at the cut before yielding a message.
 
         :param topics: topic names to read (None: all)
         """

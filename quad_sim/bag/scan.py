@@ -1,187 +1,31 @@
-"""Validate one MCAP file record by record and find its chunks (for BagReader)."""
+"""Validate one MCAP file and find its chunks with mcap's own readers (for BagReader).
+
+A file with a summary is checked through it: mcap's ``SeekingReader`` gives the header,
+schemas, channels, chunk indexes and statistics, and each chunk is read at its index,
+decompressed and CRC-checked (``get_chunk_data_stream``). A file without a summary (its
+writer was killed) or whose summary disagrees with its chunks is read from the start by
+mcap's ``StreamReader``, which stops at the cut or the damage; the record it stopped at tells
+whether the file is truncated or corrupt, and where.
+
+Measured on a 50 s circle bag (25 MB, 96 chunks, 350 556 messages): ``StreamReader`` over the
+whole file takes 0.49 s of CPU even with ``emit_chunks`` (it parses every MessageIndex record
+field by field), the summary and a ``Chunk.read`` at each chunk index 0.01 s; hence the two
+ways (decompressing and walking the chunks, 0.4 s, is the same in both).
+"""
 
 import dataclasses
-import io
 import os
-import struct
-import zlib
 
-from mcap.data_stream import ReadDataStream
-from mcap.records import Channel, Header, Schema, Statistics
+from mcap.reader import SeekingReader
+from mcap.records import Channel, Chunk, DataEnd, Footer, Header, Message, Schema, Statistics
+from mcap.stream_reader import StreamReader
 
+from quad_sim.bag.chunk import _KNOWN_OPCODES, _Malformed, _REC_HEAD, _record_name
+from quad_sim.bag.chunk import _register_channel, _register_schema, _walk_chunk
+from quad_sim.bag.chunk import chunk_bytes, load_chunk
 from quad_sim.bag.errors import BagError
 
-try:
-    import zstandard
-except ImportError:  # pragma: no cover - zstandard is a dependency of the package
-    zstandard = None
-
-try:
-    import lz4.frame as lz4_frame
-except ImportError:  # pragma: no cover - lz4 is optional
-    lz4_frame = None
-
 MCAP_MAGIC = b'\x89MCAP0\r\n'
-
-# MCAP record opcodes.
-_OP_HEADER = 0x01
-_OP_FOOTER = 0x02
-_OP_SCHEMA = 0x03
-_OP_CHANNEL = 0x04
-_OP_MESSAGE = 0x05
-_OP_CHUNK = 0x06
-_OP_DATA_END = 0x0F
-_OP_STATISTICS = 0x0B
-_OP_NAMES = {
-    0x01: 'Header', 0x02: 'Footer', 0x03: 'Schema', 0x04: 'Channel', 0x05: 'Message',
-    0x06: 'Chunk', 0x07: 'MessageIndex', 0x08: 'ChunkIndex', 0x09: 'Attachment',
-    0x0A: 'AttachmentIndex', 0x0B: 'Statistics', 0x0C: 'Metadata', 0x0D: 'MetadataIndex',
-    0x0E: 'SummaryOffset', 0x0F: 'DataEnd',
-}
-_REC_HEAD = struct.Struct('<BQ')
-_MSG_HEAD = struct.Struct('<HIQQ')
-_CHUNK_HEAD = struct.Struct('<QQQII')
-
-
-class _Malformed(Exception):
-    """Bytes inside one record do not parse (internal; becomes a damage report)."""
-
-
-class _StrictBytes(io.BytesIO):
-    """BytesIO whose read(n) raises _Malformed instead of returning fewer bytes."""
-
-    def read(self, size=-1):
-        """Read exactly size bytes.
-
-        :param size: number of bytes (negative: the rest)
-        """
-        data = super().read(size)
-        if size is not None and size >= 0 and len(data) != size:
-            raise _Malformed(f'field of {size} bytes runs past the end of its record')
-        return data
-
-
-def _parse(cls, body):
-    """Parse a record body with mcap's record class, strictly.
-
-    :param cls: mcap.records class with a static read(stream)
-    :param body: the record body bytes
-    """
-    try:
-        return cls.read(ReadDataStream(_StrictBytes(body)))
-    except _Malformed:
-        raise
-    except Exception as exc:  # noqa: B902 - struct/unicode errors mean a malformed record
-        raise _Malformed(f'malformed {cls.__name__} record: {exc}') from None
-
-
-def _decompress_chunk(body):
-    """Return (start, end, uncompressed bytes) of a Chunk record body, CRC-checked.
-
-    :param body: the Chunk record body
-    """
-    if len(body) < _CHUNK_HEAD.size:
-        raise _Malformed('Chunk record too short')
-    _, _, usize, crc, clen = _CHUNK_HEAD.unpack_from(body, 0)
-    offset = _CHUNK_HEAD.size
-    if offset + clen + 8 > len(body):
-        raise _Malformed('Chunk compression field runs past the record')
-    try:
-        compression = body[offset:offset + clen].decode()
-    except UnicodeDecodeError:
-        raise _Malformed('Chunk compression name is not UTF-8') from None
-    offset += clen
-    (dlen,) = struct.unpack_from('<Q', body, offset)
-    offset += 8
-    if offset + dlen > len(body):
-        raise _Malformed('Chunk data runs past the record')
-    data = body[offset:offset + dlen]
-    try:
-        if compression == 'zstd':
-            if zstandard is None:
-                raise _Malformed('zstd chunk but the zstandard package is missing')
-            raw = zstandard.ZstdDecompressor().decompress(data, max_output_size=usize)
-        elif compression == 'lz4':
-            if lz4_frame is None:
-                raise _Malformed('lz4 chunk but the lz4 package is missing')
-            raw = lz4_frame.decompress(data)
-        elif compression == '':
-            raw = data
-        else:
-            raise _Malformed(f'unsupported chunk compression {compression!r}')
-    except _Malformed:
-        raise
-    except Exception as exc:  # noqa: B902 - any decompressor error means corrupted data
-        raise _Malformed(f'chunk does not decompress ({compression}): {exc}') from None
-    if len(raw) != usize:
-        raise _Malformed(f'chunk holds {len(raw)} bytes, its header says {usize}')
-    if crc and zlib.crc32(raw) != crc:
-        raise _Malformed('chunk CRC mismatch')
-    return raw
-
-
-def _walk_chunk(raw, schemas, channels, register, want=None, with_data=False):
-    """Parse the records of an uncompressed chunk.
-
-    :param raw: uncompressed chunk bytes
-    :param schemas: schema dict to fill (register=True) or to check against
-    :param channels: channel dict to fill (register=True) or to check against
-    :param register: parse and register Schema and Channel records
-    :param want: set of channel ids to return (None: all)
-    :param with_data: return (log_time, channel, data) instead of (log_time, channel)
-    """
-    out = []
-    append = out.append
-    unpack_rec = _REC_HEAD.unpack_from
-    unpack_msg = _MSG_HEAD.unpack_from
-    offset = 0
-    size = len(raw)
-    while offset < size:
-        if offset + 9 > size:
-            raise _Malformed('record header runs past the end of the chunk')
-        opcode, length = unpack_rec(raw, offset)
-        start = offset + 9
-        end = start + length
-        if end > size:
-            raise _Malformed(f'{_OP_NAMES.get(opcode, "record")} runs past the end of the chunk')
-        if opcode == _OP_MESSAGE:
-            if length < 22:
-                raise _Malformed('Message record too short')
-            channel_id, _, log_time, _ = unpack_msg(raw, start)
-            if channel_id not in channels:
-                raise _Malformed(f'message for unknown channel id {channel_id}')
-            if want is None or channel_id in want:
-                append((log_time, channel_id, raw[start + 22:end]) if with_data
-                       else (log_time, channel_id))
-        elif opcode == _OP_SCHEMA:
-            if register:
-                _register_schema(schemas, _parse(Schema, raw[start:end]))
-        elif opcode == _OP_CHANNEL:
-            if register:
-                _register_channel(schemas, channels, _parse(Channel, raw[start:end]))
-        elif opcode not in _OP_NAMES and opcode < 0x80:
-            raise _Malformed(f'invalid record opcode 0x{opcode:02x} inside a chunk')
-        offset = end
-    return out
-
-
-def _register_schema(schemas, schema):
-    if schema.id == 0:
-        raise _Malformed('Schema record with id 0')
-    known = schemas.get(schema.id)
-    if known is not None and (known.name, known.data) != (schema.name, schema.data):
-        raise _Malformed(f'schema id {schema.id} defined twice differently')
-    schemas.setdefault(schema.id, schema)
-
-
-def _register_channel(schemas, channels, channel):
-    if channel.schema_id != 0 and channel.schema_id not in schemas:
-        raise _Malformed(f'channel {channel.topic} refers to unknown schema {channel.schema_id}')
-    known = channels.get(channel.id)
-    if known is not None and (known.topic, known.schema_id) != (
-            channel.topic, channel.schema_id):
-        raise _Malformed(f'channel id {channel.id} defined twice differently')
-    channels.setdefault(channel.id, channel)
 
 
 @dataclasses.dataclass
@@ -231,9 +75,9 @@ class _FileScan:
         self.lost_bytes = max(0, self.size - offset)
 
     def add_messages(self, items):
-        """Count (log_time, channel_id) pairs.
+        """Count (log_time, channel_id) pairs; return their (first, last) log time or None.
 
-        :param items: iterable of (log_time, channel_id)
+        :param items: list of (log_time, channel_id)
         """
         counts = self.counts
         spans = self.spans
@@ -246,131 +90,213 @@ class _FileScan:
                 span[1] = log_time
             elif log_time < span[0]:
                 span[0] = log_time
-        if items:
-            low = min(t for t, _ in items)
-            high = max(t for t, _ in items)
-            if self.message_count == 0:
-                self.start_ns, self.end_ns = low, high
-            else:
-                self.start_ns = min(self.start_ns, low)
-                self.end_ns = max(self.end_ns, high)
-            self.message_count += len(items)
-            return low, high
-        return None
+        if not items:
+            return None
+        low = min(t for t, _ in items)
+        high = max(t for t, _ in items)
+        if self.message_count == 0:
+            self.start_ns, self.end_ns = low, high
+        else:
+            self.start_ns = min(self.start_ns, low)
+            self.end_ns = max(self.end_ns, high)
+        self.message_count += len(items)
+        return low, high
+
+    def add_chunk(self, raw, file_index, offset):
+        """Register and count the records of an uncompressed chunk found at a file offset.
+
+        :param raw: the chunk's uncompressed records
+        :param file_index: index of the file within its bag
+        :param offset: file offset of the Chunk record
+        """
+        items = _walk_chunk(raw, self.schemas, self.channels, register=True)
+        span = self.add_messages(items)
+        if span is not None:
+            self.segments.append(_Segment(span[0], span[1], file_index, offset,
+                                          frozenset(c for _, c in items)))
+
+    def add_loose(self, message, file_index, offset):
+        """Count a Message record outside any chunk.
+
+        :param message: the mcap.records.Message
+        :param file_index: index of the file within its bag
+        :param offset: file offset of the record
+        """
+        if message.channel_id not in self.channels:
+            raise _Malformed(f'message for unknown channel id {message.channel_id}')
+        self.add_messages([(message.log_time, message.channel_id)])
+        self.segments.append(_Segment(
+            message.log_time, message.log_time, file_index, offset,
+            frozenset((message.channel_id,)),
+            (message.log_time, message.channel_id, message.data)))
+
+    def statistics_disagree(self, statistics):
+        """Return True if a Statistics record counts other messages than the scan found.
+
+        :param statistics: the mcap.records.Statistics
+        """
+        return statistics.message_count != self.message_count or any(
+            statistics.channel_message_counts.get(cid, 0) != n
+            for cid, n in self.counts.items())
 
 
-def _scan_file(path, file_index, progress=None, done=0, total=0):
-    """Read and validate a whole MCAP file record by record.
+def scan_file(path, file_index, report):
+    """Read and validate a whole MCAP file.
 
-    Chunks are decompressed and CRC-checked; the scan stops at the first record that is
-    incomplete (truncated file) or does not parse (corruption) and records where and why.
+    Chunks are decompressed and CRC-checked; a file without a valid summary is read up to
+    the first record that is incomplete (truncated file) or does not parse (corruption), and
+    the scan records where and why.
 
     :param path: the .mcap file
     :param file_index: index of the file within its bag
-    :param progress: optional callable(bytes_done, bytes_total)
-    :param done: bytes of the bag already scanned (for progress)
-    :param total: total bytes of the bag (for progress)
+    :param report: callable(bytes of the file done), called with growing values
+    :raises BagError: the file cannot be read or is not an MCAP file
     """
-    scan = _FileScan(path=path)
     try:
-        scan.size = os.path.getsize(path)
-        stream = open(path, 'rb')
+        size = os.path.getsize(path)
+        with open(path, 'rb') as stream:
+            magic = stream.read(len(MCAP_MAGIC))
+            if magic != MCAP_MAGIC:
+                if len(magic) < len(MCAP_MAGIC) and MCAP_MAGIC.startswith(magic):
+                    scan = _FileScan(path=path, size=size)
+                    scan.damage('truncated', 0, 'file ends inside the MCAP magic')
+                    return scan
+                raise BagError(f'{path} is not an MCAP file (bad magic bytes)')
+            scan = _scan_indexed(stream, _FileScan(path=path, size=size), file_index, report)
+            if scan is None:
+                scan = _scan_stream(stream, _FileScan(path=path, size=size), file_index,
+                                    report)
     except OSError as exc:
-        raise BagError(f'cannot open bag file {path}: {exc.strerror}') from None
-    with stream:
-        magic = stream.read(8)
-        if magic != MCAP_MAGIC:
-            if len(magic) < 8 and MCAP_MAGIC.startswith(magic):
-                scan.damage('truncated', 0, 'file ends inside the MCAP magic')
-                return scan
-            raise BagError(f'{path} is not an MCAP file (bad magic bytes)')
-        pos = 8
-        data_end = False
-        statistics = None
-        statistics_pos = 0
-        while True:
-            head = stream.read(9)
-            if not head:
-                scan.damage('truncated', pos, 'file ends without an MCAP footer')
-                break
-            if len(head) < 9:
-                scan.damage('truncated', pos, 'file ends inside a record header')
-                break
-            opcode, length = _REC_HEAD.unpack(head)
-            name = _OP_NAMES.get(opcode)
-            if name is None and opcode < 0x80:
-                scan.damage('corrupt', pos, f'invalid record opcode 0x{opcode:02x}')
-                break
-            if pos == 8 and opcode != _OP_HEADER:
-                scan.damage('corrupt', pos, 'first record is not an MCAP Header')
-                break
-            if pos + 9 + length > scan.size:
-                scan.damage('truncated', pos,
-                            f'{name or "record"} of {length} bytes runs past the end of file')
-                break
-            body = stream.read(length)
-            if len(body) != length:
-                scan.damage('truncated', pos, 'file shrank while being read')
-                break
-            try:
-                if opcode == _OP_CHUNK or opcode == _OP_MESSAGE:
-                    if data_end:
-                        raise _Malformed(f'{name} record after the DataEnd record')
-                    if opcode == _OP_CHUNK:
-                        raw = _decompress_chunk(body)
-                        items = _walk_chunk(raw, scan.schemas, scan.channels, register=True)
-                        span = scan.add_messages(items)
-                        if span is not None:
-                            scan.segments.append(_Segment(
-                                span[0], span[1], file_index, pos,
-                                frozenset(c for _, c in items)))
-                    else:
-                        if length < 22:
-                            raise _Malformed('Message record too short')
-                        channel_id, _, log_time, _ = _MSG_HEAD.unpack_from(body, 0)
-                        if channel_id not in scan.channels:
-                            raise _Malformed(f'message for unknown channel id {channel_id}')
-                        scan.add_messages([(log_time, channel_id)])
-                        scan.segments.append(_Segment(
-                            log_time, log_time, file_index, pos, frozenset((channel_id,)),
-                            (log_time, channel_id, bytes(body[22:]))))
-                elif opcode == _OP_HEADER:
-                    if pos != 8:
-                        raise _Malformed('second Header record')
-                    header = _parse(Header, body)
-                    scan.profile, scan.library = header.profile, header.library
-                elif opcode == _OP_SCHEMA:
-                    _register_schema(scan.schemas, _parse(Schema, body))
-                elif opcode == _OP_CHANNEL:
-                    _register_channel(scan.schemas, scan.channels, _parse(Channel, body))
-                elif opcode == _OP_DATA_END:
-                    data_end = True
-                elif opcode == _OP_STATISTICS:
-                    statistics = _parse(Statistics, body)
-                    statistics_pos = pos
-            except _Malformed as exc:
-                scan.damage('corrupt', pos, str(exc))
-                break
-            pos += 9 + length
-            if progress is not None:
-                progress(done + pos, total)
-            if opcode == _OP_FOOTER:
-                tail = stream.read(8)
-                if tail == MCAP_MAGIC:
-                    scan.complete = True
-                elif len(tail) < 8 and MCAP_MAGIC.startswith(tail):
-                    scan.damage('truncated', pos, 'file ends inside the closing magic')
-                else:
-                    scan.damage('corrupt', pos, 'bad magic bytes after the footer')
-                break
-        if progress is not None:
-            progress(done + scan.size, total)
-        if scan.complete and statistics is not None:
-            if statistics.message_count != scan.message_count or any(
-                    statistics.channel_message_counts.get(cid, 0) != n
-                    for cid, n in scan.counts.items()):
-                scan.complete = False
-                scan.damage('corrupt', statistics_pos,
-                            f'statistics list {statistics.message_count} messages but the '
-                            f'data section holds {scan.message_count}')
+        raise BagError(f'cannot open bag file {path}: {exc.strerror or exc}') from None
+    report(size)
     return scan
+
+
+def _scan_indexed(stream, scan, file_index, report):
+    """Scan a complete file through its summary; None if it has none or the two disagree."""
+    try:
+        stream.seek(0)
+        reader = SeekingReader(stream)
+        header = reader.get_header()
+        summary = reader.get_summary()
+        stream.seek(scan.size - len(MCAP_MAGIC))
+        closing = stream.read(len(MCAP_MAGIC))
+        if summary is None or summary.statistics is None or closing != MCAP_MAGIC:
+            return None
+        scan.profile, scan.library = header.profile, header.library
+        for schema in summary.schemas.values():
+            _register_schema(scan.schemas, schema)
+        for channel in summary.channels.values():
+            _register_channel(scan.schemas, scan.channels, channel)
+        for index in sorted(summary.chunk_indexes, key=lambda c: c.chunk_start_offset):
+            scan.add_chunk(load_chunk(stream, index.chunk_start_offset), file_index,
+                           index.chunk_start_offset)
+            report(index.chunk_start_offset + index.chunk_length)
+    except Exception:  # noqa: B902 - any doubt (even a seek to a bad offset): the stream
+        return None     # scan judges the file
+    if scan.statistics_disagree(summary.statistics):
+        return None     # e.g. messages outside chunks: the stream scan judges
+    scan.complete = True
+    return scan
+
+
+def _scan_stream(stream, scan, file_index, report):
+    """Scan a file from the start with mcap's StreamReader, stopping at the damage."""
+    stream.seek(0)
+    pos = len(MCAP_MAGIC)       # file offset of the record being read
+    after_footer = data_end = False
+    statistics = None
+    try:
+        records = StreamReader(stream, emit_chunks=True, record_size_limit=scan.size).records
+        for record in records:
+            pos = _skip_private(stream, pos)
+            if pos == len(MCAP_MAGIC) and not isinstance(record, Header):
+                raise _Malformed('first record is not an MCAP Header')
+            if data_end and isinstance(record, (Chunk, Message)):
+                raise _Malformed(f'{type(record).__name__} record after the DataEnd record')
+            if isinstance(record, Chunk):
+                scan.add_chunk(chunk_bytes(record), file_index, pos)
+            elif isinstance(record, Message):
+                scan.add_loose(record, file_index, pos)
+            elif isinstance(record, Header):
+                if pos != len(MCAP_MAGIC):
+                    raise _Malformed('second Header record')
+                scan.profile, scan.library = record.profile, record.library
+            elif isinstance(record, Schema):
+                _register_schema(scan.schemas, record)
+            elif isinstance(record, Channel):
+                _register_channel(scan.schemas, scan.channels, record)
+            elif isinstance(record, DataEnd):
+                data_end = True
+            elif isinstance(record, Statistics):
+                statistics, statistics_pos = record, pos
+            elif isinstance(record, Footer):
+                after_footer = True
+            pos = stream.tell()
+            report(pos)
+    except OSError:
+        raise
+    except _Malformed as exc:
+        scan.damage('corrupt', pos, str(exc))
+        return scan
+    except Exception as exc:  # noqa: B902 - what mcap raises at the cut or on bad bytes
+        scan.damage(*_stopped_at(stream, pos, scan.size, after_footer, exc))
+        return scan
+    scan.complete = True
+    if statistics is not None and scan.statistics_disagree(statistics):
+        scan.complete = False
+        scan.damage('corrupt', statistics_pos,
+                    f'statistics list {statistics.message_count} messages but the '
+                    f'data section holds {scan.message_count}')
+    return scan
+
+
+def _skip_private(stream, pos):
+    """Return the offset of the record StreamReader yielded, which it read from pos on.
+
+    StreamReader skips a record of an opcode it does not know, as the MCAP spec asks of
+    private records (0x80-0xff). An unknown opcode below 0x80 is a damaged byte, and an error
+    here: without this peek at each record's 9-byte header (973 records in a 50 s bag), a
+    killed 2 s bag with one Chunk opcode flipped read back 1407 messages with a 0.2 s hole,
+    warning only of the truncation; with it, 603 messages up to the damage, named.
+
+    :param stream: the file
+    :param pos: file offset where the record StreamReader yielded, or a private one, starts
+    """
+    while True:
+        head = os.pread(stream.fileno(), _REC_HEAD.size, pos)
+        opcode, length = _REC_HEAD.unpack(head)
+        if opcode in _KNOWN_OPCODES:
+            return pos
+        if opcode < 0x80:
+            raise _Malformed(f'invalid record opcode 0x{opcode:02x}')
+        pos += _REC_HEAD.size + length
+
+
+def _stopped_at(stream, pos, size, after_footer, exc):
+    """Return (kind, offset, reason) of the record at which StreamReader raised.
+
+    :param stream: the file
+    :param pos: file offset of the record StreamReader was reading
+    :param size: file size
+    :param after_footer: the Footer was read (StreamReader was reading the closing magic)
+    :param exc: what StreamReader raised
+    """
+    stream.seek(pos)
+    head = stream.read(_REC_HEAD.size)
+    if after_footer:
+        if len(head) < len(MCAP_MAGIC) and MCAP_MAGIC.startswith(head):
+            return 'truncated', pos, 'file ends inside the closing magic'
+        return 'corrupt', pos, 'bad magic bytes after the footer'
+    if not head:
+        return 'truncated', pos, 'file ends without an MCAP footer'
+    if len(head) < _REC_HEAD.size:
+        return 'truncated', pos, 'file ends inside a record header'
+    opcode, length = _REC_HEAD.unpack(head)
+    name = _record_name(opcode)
+    if opcode < 0x80 and opcode not in _KNOWN_OPCODES:
+        return 'corrupt', pos, f'invalid record opcode 0x{opcode:02x}'
+    if pos + _REC_HEAD.size + length > size:
+        return 'truncated', pos, f'{name} of {length} bytes runs past the end of file'
+    detail = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
+    return 'corrupt', pos, f'{name} record does not parse: {detail}'

@@ -12,10 +12,10 @@ import numpy as np
 
 from quad_bsmc import control_core as cc
 from quad_bsmc import metrics
+from quad_sim import cdr
 from quad_sim.bag import BagReader
 from quad_sim.config import (defaults, load_param_file, validate, VEHICLE_SPECS)
-from quad_sim.frames import odom_to_state, quat_to_euler
-from quad_sim.trajectories import N_REF_CTRL, R_PSI
+from quad_sim.frames import odom_to_state
 
 RUN_PARAMS = 'run_params.yaml'
 RUN_INFO = 'run_info.yaml'
@@ -114,22 +114,31 @@ class _Steps:
         self.truth = {}
         self.events = []
 
-    def reference_point(self, t_ns, tr, vel, acc, e):
-        """Store one reference point: transform (7,), velocity and acceleration twists."""
-        r = np.zeros(N_REF_CTRL)
-        r[0:3] = tr[0:3]
-        quat_to_euler(tr[3], tr[4], tr[5], tr[6], e)
-        r[R_PSI] = e[2]
-        if vel is not None:
-            r[3:6] = vel[0:3]
-            r[10] = vel[5]
-        if acc is not None:
-            r[6:9] = acc[0:3]
-            r[11] = acc[5]
-        self.refs[t_ns] = r
+    def add(self, kind, value):
+        """Store what quad_sim.cdr read from one message of a topic kind (_TYPES)."""
+        if kind in ('odom', 'ground_truth'):
+            t, o = value
+            m = np.empty(12)
+            odom_to_state(o, m)
+            (self.odom if kind == 'odom' else self.truth)[t] = m
+        elif kind == 'rotor_speeds':
+            t, v = value
+            self.speeds[t] = v
+        elif kind == 'controller_state':
+            if len(value):
+                self.state[int(round(value[0] * 1e9))] = value[1:]
+        elif kind == 'attitude_reference':
+            t, x, y, _ = value
+            self.att[t] = (x, y)
+        elif kind == 'reference':
+            t0, points = value
+            points = [p for p in points if p[1] is not None]   # no transform: no point
+            for p, r in zip(points, cdr.reference_array(points)):
+                self.refs[t0 + p[0]] = r
 
 
-_FAST_TYPES = {
+# the topics analysed (by their last name) and the type each has in our bags
+_TYPES = {
     'odom': 'nav_msgs/msg/Odometry',
     'ground_truth': 'nav_msgs/msg/Odometry',
     'attitude_reference': 'geometry_msgs/msg/Vector3Stamped',
@@ -137,46 +146,23 @@ _FAST_TYPES = {
     'controller_state': 'std_msgs/msg/Float64MultiArray',
     'reference': 'trajectory_msgs/msg/MultiDOFJointTrajectory',
 }
+_EVENTS = 'parameter_events'
 
 
 def _collect_fast(reader, topics, steps, tick):
-    """Fill steps from the raw CDR with quad_bsmc.cdr_fast; raise cdr_fast.NotFast if not."""
-    from quad_bsmc import cdr_fast as cf
+    """Fill steps from the raw CDR bytes (quad_sim.cdr); raise cdr.CdrError if not."""
     kinds = {}
     for t in topics:
         name = t.rsplit('/', 1)[-1]
-        if name == 'parameter_events':
-            kinds[t] = name
-        elif _FAST_TYPES.get(name) == reader.topics[t]:
-            kinds[t] = name
-        else:
-            raise cf.NotFast(f'{t} has type {reader.topics[t]}')
-    e = np.empty(3)
-    events = [t for t, k in kinds.items() if k == 'parameter_events']
+        if name != _EVENTS and _TYPES.get(name) != reader.topics[t]:
+            raise cdr.CdrError(f'{t} has type {reader.topics[t]}')
+        kinds[t] = name
+    events = [t for t, k in kinds.items() if k == _EVENTS]
     data_topics = [t for t in topics if t not in events]
     for i, (topic, _, data) in enumerate(reader.messages(data_topics)):
         tick(i)
         kind = kinds[topic]
-        if kind in ('odom', 'ground_truth'):
-            t, o = cf.odometry(data)
-            m = np.empty(12)
-            odom_to_state(o, m)
-            (steps.odom if kind == 'odom' else steps.truth)[t] = m
-        elif kind == 'rotor_speeds':
-            t, v = cf.joint_state_velocity(data)
-            steps.speeds[t] = tuple(v)
-        elif kind == 'controller_state':
-            d = cf.float64_multi_array(data)
-            if len(d):
-                steps.state[int(round(d[0] * 1e9))] = d[1:]
-        elif kind == 'attitude_reference':
-            t, x, y, _ = cf.vector3_stamped(data)
-            steps.att[t] = (x, y)
-        elif kind == 'reference':
-            t0, points = cf.multidof_points(data)
-            for tf, tr, vel, acc in points:
-                if tr is not None:
-                    steps.reference_point(t0 + tf, tr, vel, acc, e)
+        steps.add(kind, cdr.BY_TYPE[_TYPES[kind]][0](data))
     if events:
         for _, log_ns, msg in reader.decode(events):
             _add_events(steps, log_ns, msg)
@@ -191,64 +177,28 @@ def _add_events(steps, log_ns, msg):
 
 
 def _collect_generic(reader, topics, steps, tick):
-    """Fill steps from fully decoded messages (rclpy if there, else mcap_ros2)."""
+    """Fill steps from fully decoded messages (rclpy if there, else mcap_ros2), read by the
+    same quad_sim.cdr conversions (their *_msg twins)."""
     dec = _decoder()
     if dec is not None:
         items = ((tp, tns, dec(reader.topics[tp], data))
                  for tp, tns, data in reader.messages(topics))
     else:
         items = reader.decode(topics)
-    o = np.empty(13)
-    e = np.empty(3)
     for i, (topic, log_ns, msg) in enumerate(items):
         tick(i)
         name = topic.rsplit('/', 1)[-1]
-        if name in ('odom', 'ground_truth'):
-            st = msg.header.stamp
-            p, q = msg.pose.pose.position, msg.pose.pose.orientation
-            v, w = msg.twist.twist.linear, msg.twist.twist.angular
-            o[:] = (p.x, p.y, p.z, q.x, q.y, q.z, q.w, v.x, v.y, v.z, w.x, w.y, w.z)
-            m = np.empty(12)
-            odom_to_state(o, m)
-            (steps.odom if name == 'odom' else steps.truth)[
-                st.sec * 1_000_000_000 + st.nanosec] = m
-        elif name == 'attitude_reference':
-            st = msg.header.stamp
-            steps.att[st.sec * 1_000_000_000 + st.nanosec] = (msg.vector.x, msg.vector.y)
-        elif name == 'rotor_speeds':
-            st = msg.header.stamp
-            steps.speeds[st.sec * 1_000_000_000 + st.nanosec] = tuple(msg.velocity)
-        elif name == 'controller_state':
-            d = np.asarray(msg.data, dtype=float)
-            if len(d):
-                steps.state[int(round(d[0] * 1e9))] = d[1:]
-        elif name == 'reference':
-            st = msg.header.stamp
-            t0 = st.sec * 1_000_000_000 + st.nanosec
-            for pt in msg.points:
-                if not pt.transforms:
-                    continue
-                tr = pt.transforms[0]
-                a, b = tr.translation, tr.rotation
-                vel = acc = None
-                if pt.velocities:
-                    vv = pt.velocities[0]
-                    vel = (vv.linear.x, vv.linear.y, vv.linear.z, 0.0, 0.0, vv.angular.z)
-                if pt.accelerations:
-                    aa = pt.accelerations[0]
-                    acc = (aa.linear.x, aa.linear.y, aa.linear.z, 0.0, 0.0, aa.angular.z)
-                tf = pt.time_from_start
-                steps.reference_point(t0 + tf.sec * 1_000_000_000 + tf.nanosec,
-                                      (a.x, a.y, a.z, b.x, b.y, b.z, b.w), vel, acc, e)
-        elif name == 'parameter_events':
+        if name == _EVENTS:
             _add_events(steps, log_ns, msg)
+        elif name in _TYPES:
+            steps.add(name, cdr.BY_TYPE[_TYPES[name]][1](msg))
 
 
 def load_run(bag, progress=None, decode_progress=None):
     """
     Read a bag into RunData.
 
-    The messages are read straight from their CDR bytes (quad_bsmc.cdr_fast); a bag in
+    The messages are read straight from their CDR bytes (quad_sim.cdr); a bag in
     another form (other types or encoding) is decoded in full instead, with the same result.
     Parameter changes (changed_parameters of /parameter_events, at their log time: the
     simulation time the recorder received them) become RunData.param_events, a list of
@@ -259,7 +209,6 @@ def load_run(bag, progress=None, decode_progress=None):
     :param decode_progress: callable(messages_done, messages_total) while it is decoded
     :raises quad_sim.bag.BagError: unreadable bag; ValueError: no odometry in it
     """
-    from quad_bsmc.cdr_fast import NotFast
     reader = BagReader(bag, recover=True, progress=progress)
     bag_dir = bag if os.path.isdir(bag) else None
     want = {'/odom', '/ground_truth', '/attitude_reference', '/rotor_speeds',
@@ -274,7 +223,7 @@ def load_run(bag, progress=None, decode_progress=None):
     steps = _Steps()
     try:
         _collect_fast(reader, topics, steps, tick)
-    except NotFast:
+    except cdr.CdrError:
         steps = _Steps()
         _collect_generic(reader, topics, steps, tick)
     if decode_progress is not None:

@@ -1,7 +1,8 @@
 """
-Shared ROS 2 plumbing of the nodes: QoS, parameter declaration from ParamSpecs, stamps.
+Shared ROS 2 plumbing of the nodes: QoS, parameter declaration from ParamSpecs, stamps,
+serialized templates of the outgoing messages.
 
-Only this module and the *_node.py / message modules import rclpy.
+Of quad_sim, only this module, messages, the nodes and the ROS-facing front ends import rclpy.
 """
 
 import math
@@ -12,6 +13,8 @@ import time
 from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescriptor,
                                 ParameterType)
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+
+from quad_sim.cdr import CDR_LE
 
 # Lockstep data: reliable and keep-all, so no message the recorder needs is overwritten.
 DATA_QOS = QoSProfile(history=HistoryPolicy.KEEP_ALL, reliability=ReliabilityPolicy.RELIABLE,
@@ -104,11 +107,6 @@ def deserialize_checked(data, msg_type):
         return deserialize_message(data, msg_type)
     except RuntimeError:
         raise ValueError(f'malformed {msg_type.__name__} message (bad CDR)') from None
-
-
-def stamp_ns(stamp):
-    """Return a builtin_interfaces/Time as integer nanoseconds."""
-    return stamp.sec * 1_000_000_000 + stamp.nanosec
 
 
 def set_stamp(stamp, ns):
@@ -255,9 +253,7 @@ class SimTime:
                                                          clock_type=self._type))
 
 
-# -- CDR (XCDR1, little endian: what rclpy's serialize_message produces) ---------------------
-_CDR_LE = b'\x00\x01'
-_U32 = struct.Struct('<I')
+# -- serialized templates (XCDR1, little endian: what rclpy's serialize_message produces) ---
 _TIME = struct.Struct('<iI')
 _SENTINEL_TIME = (0x5EADBEE1, 0x2EADBEE2)
 
@@ -346,7 +342,7 @@ class CdrTemplate:
         for i, path in enumerate(self.fields):
             _set_field(self.proto, path, _sentinel(i))
         data = serialize_message(self.proto)
-        if data[:2] != _CDR_LE:
+        if data[:2] != CDR_LE:
             raise ValueError('not little-endian CDR')
         self._stamp_off = (None if self.stamp is None else
                            _find_once(data, _TIME.pack(*_SENTINEL_TIME), 'stamp'))
@@ -381,160 +377,6 @@ class CdrTemplate:
         else:
             self._fill(t_ns, values)
             pub.publish(self.proto)
-
-
-def _align(off, n):
-    """Return the payload offset off rounded up to a multiple of n (a power of 2)."""
-    return (off + n - 1) & -n
-
-
-def _skip_string(data, off):
-    """Return the payload offset after the CDR string at payload offset off."""
-    off = _align(off, 4)
-    return off + 4 + _U32.unpack_from(data, 4 + off)[0]
-
-
-def _check_cdr(data, end=0):
-    """Raise ValueError unless data is little-endian CDR with at least end payload bytes."""
-    if data[:2] != _CDR_LE or 4 + end > len(data):
-        raise ValueError('not a little-endian CDR message of the expected layout')
-
-
-# nav_msgs/Odometry fields in the order of the quad_sim.frames Odometry array
-ODOM_FIELDS = tuple([f'pose.pose.position.{a}' for a in 'xyz']
-                    + [f'pose.pose.orientation.{a}' for a in 'xyzw']
-                    + [f'twist.twist.{v}.{a}' for v in ('linear', 'angular') for a in 'xyz'])
-_ODOM_POSE = struct.Struct('<7d')
-_ODOM_TWIST = struct.Struct('<6d')
-
-
-def cdr_odometry(data):
-    """
-    Return (stamp [ns], the 13 Odometry fields in quad_sim.frames order) of a serialized
-    nav_msgs/Odometry: position, orientation (x, y, z, w), linear, angular velocity.
-
-    :raises ValueError: not little-endian CDR, or truncated (deserialize it instead)
-    """
-    _check_cdr(data, 8)
-    try:
-        off = _skip_string(data, 8)
-        off = _align(_skip_string(data, off), 8)
-        _check_cdr(data, off + 56 + 288 + 48)
-        sec, nsec = _TIME.unpack_from(data, 4)
-        pose = _ODOM_POSE.unpack_from(data, 4 + off)
-        twist = _ODOM_TWIST.unpack_from(data, 4 + off + 56 + 288)
-    except struct.error:
-        raise ValueError('truncated Odometry') from None
-    return sec * 1_000_000_000 + nsec, pose + twist
-
-
-def _skip_doubles(data, off):
-    """Return (offset of the first element, count, offset after) of a float64 sequence."""
-    off = _align(off, 4)
-    n = _U32.unpack_from(data, 4 + off)[0]
-    first = _align(off + 4, 8) if n else off + 4
-    return first, n, first + 8 * n
-
-
-def cdr_joint_velocity(data):
-    """
-    Return (stamp [ns], velocity tuple) of a serialized sensor_msgs/JointState.
-
-    :raises ValueError: not little-endian CDR, or truncated (deserialize it instead)
-    """
-    _check_cdr(data, 8)
-    try:
-        off = _skip_string(data, 8)
-        off = _align(off, 4)
-        n = _U32.unpack_from(data, 4 + off)[0]
-        off += 4
-        for _ in range(n):
-            off = _skip_string(data, off)
-        _, _, off = _skip_doubles(data, off)
-        first, n, end = _skip_doubles(data, off)
-        _check_cdr(data, end)
-        sec, nsec = _TIME.unpack_from(data, 4)
-        vel = struct.unpack_from(f'<{n}d', data, 4 + first)
-    except struct.error:
-        raise ValueError('truncated JointState') from None
-    return sec * 1_000_000_000 + nsec, vel
-
-
-def cdr_float64_array_first(data):
-    """
-    Return the first element of a serialized std_msgs/Float64MultiArray, None if empty.
-
-    :raises ValueError: not little-endian CDR, or truncated (deserialize it instead)
-    """
-    _check_cdr(data)
-    try:
-        n = _U32.unpack_from(data, 4)[0]
-        off = 4
-        for _ in range(n):
-            off = _align(_skip_string(data, off), 4) + 8
-        first, n, end = _skip_doubles(data, off + 4)
-        _check_cdr(data, end)
-        return struct.unpack_from('<d', data, 4 + first)[0] if n else None
-    except struct.error:
-        raise ValueError('truncated Float64MultiArray') from None
-
-
-_POINT_TRANSFORM = struct.Struct('<7d')
-_POINT_TWIST = struct.Struct('<6d')
-
-
-def cdr_trajectory_points(data):
-    """
-    Return (stamp [ns], points) of a serialized trajectory_msgs/MultiDOFJointTrajectory whose
-    points have one transform, one velocity and one acceleration each.
-
-    Each point is a tuple: translation (3), rotation (x, y, z, w), linear velocity (3),
-    angular velocity (3), linear acceleration (3), angular acceleration (3), then
-    time_from_start [ns].
-
-    :raises ValueError: another layout (deserialize it instead)
-    """
-    _check_cdr(data, 8)
-    try:
-        off = _skip_string(data, 8)
-        n = _U32.unpack_from(data, 4 + _align(off, 4))[0]
-        off = _align(off, 4) + 4
-        for _ in range(n):
-            off = _skip_string(data, off)
-        off = _align(off, 4)
-        n_points = _U32.unpack_from(data, 4 + off)[0]
-        off += 4
-        points = []
-        for _ in range(n_points):
-            pt = ()
-            for st in (_POINT_TRANSFORM, _POINT_TWIST, _POINT_TWIST):
-                off = _align(off, 4)
-                if _U32.unpack_from(data, 4 + off)[0] != 1:
-                    raise ValueError('a point without exactly one transform, velocity and '
-                                     'acceleration')
-                off = _align(off + 4, 8)
-                pt += st.unpack_from(data, 4 + off)
-                off += st.size
-            off = _align(off, 4)
-            sec, nsec = _TIME.unpack_from(data, 4 + off)
-            off += 8
-            points.append(pt + (sec * 1_000_000_000 + nsec,))
-        _check_cdr(data, off)
-        sec, nsec = _TIME.unpack_from(data, 4)
-    except struct.error:
-        raise ValueError('truncated MultiDOFJointTrajectory') from None
-    return sec * 1_000_000_000 + nsec, points
-
-
-def cdr_stamp_ns(data):
-    """
-    Return the stamp [ns] at the start of a serialized stamped message or Clock.
-
-    :raises ValueError: not little-endian CDR, or shorter than a stamp
-    """
-    _check_cdr(data, 8)
-    sec, nsec = _TIME.unpack_from(data, 4)
-    return sec * 1_000_000_000 + nsec
 
 
 class Stopped(Exception):
@@ -577,3 +419,4 @@ def flush_publishers(pubs, timeout=5.0):
         left = max(deadline - time.monotonic(), 0.0)
         done = pub.wait_for_all_acked(Duration(seconds=left)) and done
     return done
+

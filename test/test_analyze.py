@@ -21,8 +21,9 @@ import yaml
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from quad_bsmc import analysis, cdr_fast, plots
+from quad_bsmc import analysis, plots
 from quad_bsmc.apps import analyze as analyze_cli
+from quad_sim import cdr
 from quad_sim.bag import BagReader, BagWriter
 from recorded_run import DURATION, recorded_run
 
@@ -87,7 +88,7 @@ def test_fast_reader_equals_full_decoding(run_bag, monkeypatch):
     fast = analysis.load_run(str(run_bag))
 
     def refuse(*args):
-        raise cdr_fast.NotFast('test')
+        raise cdr.CdrError('test')
     monkeypatch.setattr(analysis, '_collect_fast', refuse)
     full = analysis.load_run(str(run_bag))
     for f in ('t', 'meas', 'ref', 'att_ref', 'rotor_speeds', 'saturated', 'out'):
@@ -104,32 +105,50 @@ def test_fast_reader_equals_full_decoding(run_bag, monkeypatch):
        npts=st.integers(0, 3), sec=st.integers(0, 2**31 - 1), nsec=st.integers(0, 999_999_999))
 def test_cdr_fast_readers_against_rclpy(frame, names, pos, vel, eff, vals, labels, npts, sec,
                                         nsec):
-    """Given messages with any string and sequence lengths (so any padding), the fast
-    readers return what rclpy serialised."""
+    """Given messages with any string and sequence lengths (so any padding), the readers of
+    quad_sim.cdr return what rclpy serialised, and the same as their twins on the decoded
+    message (the one conversion of each type, from bytes or from a message)."""
     from geometry_msgs.msg import Transform, Twist, Vector3Stamped
     from nav_msgs.msg import Odometry
-    from rclpy.serialization import serialize_message
+    from rclpy.serialization import deserialize_message, serialize_message
     from sensor_msgs.msg import JointState
     from std_msgs.msg import Float64MultiArray, MultiArrayDimension
     from trajectory_msgs.msg import MultiDOFJointTrajectory, MultiDOFJointTrajectoryPoint
+
+    def both(msg):
+        """Return (the bytes reader's value, its twin's on the decoded message)."""
+        read, read_msg = cdr.BY_TYPE[type(msg).__module__.split('.')[0] + '/msg/'
+                                     + type(msg).__name__]
+        data = serialize_message(msg)
+        got = read(data)
+        twin = read_msg(deserialize_message(data, type(msg)))
+        return got, twin
     js = JointState(name=names, position=pos, velocity=vel, effort=eff)
     js.header.stamp.sec, js.header.stamp.nanosec, js.header.frame_id = sec, nsec, frame
-    t, v = cdr_fast.joint_state_velocity(serialize_message(js))
-    assert t == sec * 10**9 + nsec and list(v) == vel
+    (t, v), twin = both(js)
+    assert t == sec * 10**9 + nsec and list(v) == vel and twin == (t, v)
+    assert cdr.stamp(serialize_message(js)) == t
     od = Odometry(child_frame_id=frame[::-1])
     od.header.frame_id = frame
+    od.header.stamp.sec, od.header.stamp.nanosec = sec, nsec
     p, q = od.pose.pose.position, od.pose.pose.orientation
     lin, ang = od.twist.twist.linear, od.twist.twist.angular
     (p.x, p.y, p.z, q.x, q.y, q.z, q.w, lin.x, lin.y, lin.z, ang.x, ang.y, ang.z) = vals
     od.pose.covariance[:] = 7.0
-    assert list(cdr_fast.odometry(serialize_message(od))[1]) == vals
+    od.twist.covariance[:] = -7.0
+    (t, o), twin = both(od)
+    assert t == sec * 10**9 + nsec and list(o) == vals
+    assert twin[0] == t and np.array_equal(twin[1], o) and o.shape == (13,)
     fa = Float64MultiArray(data=vel)
     fa.layout.dim = [MultiArrayDimension(label=lab, size=1, stride=1) for lab in labels]
-    assert list(cdr_fast.float64_multi_array(serialize_message(fa))) == vel
+    got, twin = both(fa)
+    assert list(got) == vel and twin == got
     vs = Vector3Stamped()
     vs.header.frame_id = frame
+    vs.header.stamp.sec = sec
     vs.vector.x, vs.vector.y, vs.vector.z = vals[:3]
-    assert cdr_fast.vector3_stamped(serialize_message(vs))[1:] == tuple(vals[:3])
+    got, twin = both(vs)
+    assert got == (sec * 10**9,) + tuple(vals[:3]) and twin == got
     traj = MultiDOFJointTrajectory(joint_names=names)
     traj.header.frame_id = frame
     for i in range(npts):
@@ -137,17 +156,32 @@ def test_cdr_fast_readers_against_rclpy(frame, names, pos, vel, eff, vals, label
         tr.translation.x, tr.rotation.w = vals[i], vals[3 + i]
         tw = Twist()
         tw.linear.y, tw.angular.z = vals[6 + i], vals[9 + i]
-        pt = MultiDOFJointTrajectoryPoint(transforms=[tr], velocities=[tw] * (i % 2),
-                                          accelerations=[tw, tw])
+        pt = MultiDOFJointTrajectoryPoint(transforms=[tr] * (i != 2),
+                                          velocities=[tw] * (i % 2), accelerations=[tw, tw])
         pt.time_from_start.sec, pt.time_from_start.nanosec = i, 7 * i
         traj.points.append(pt)
-    _, points = cdr_fast.multidof_points(serialize_message(traj))
-    assert len(points) == npts
+    (_, points), twin = both(traj)
+    assert len(points) == npts and twin[1] == points
     for i, (tf, tr, tv, ta) in enumerate(points):
         assert tf == i * 10**9 + 7 * i
-        assert tr[0] == vals[i] and tr[6] == vals[3 + i]
+        assert (tr is None) == (i == 2)
+        assert tr is None or (tr[0] == vals[i] and tr[6] == vals[3 + i])
         assert (tv is None) == (i % 2 == 0)
         assert ta[1] == vals[6 + i] and ta[5] == vals[9 + i]
+
+
+@pytest.mark.parametrize('data', [b'', b'\x00', b'\x01\x00\x00\x00' + bytes(200),
+                                  b'\x00\x01\x00\x00' + b'\xff' * 11,
+                                  b'\x00\x01\x00\x00' + bytes(8) + b'\xff\xff\xff\x7f'])
+def test_cdr_readers_refuse_what_is_not_their_cdr_with_one_error(data):
+    """Empty, big-endian, truncated bytes and a length that runs past the end: every reader
+    raises quad_sim.cdr.CdrError (a ValueError, so the nodes fall back to rclpy)."""
+    for read, _ in list(cdr.BY_TYPE.values()) + [(cdr.stamp, None)]:
+        if read is cdr.stamp and len(data) >= 12 and data[:2] == cdr.CDR_LE:
+            continue   # a stamp is there
+        with pytest.raises(cdr.CdrError):
+            read(data)
+    assert issubclass(cdr.CdrError, ValueError)
 
 
 # --------------------------------------------------------------------------- foreign bags

@@ -19,10 +19,10 @@ from rclpy.executors import SingleThreadedExecutor
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 
-from quad_bsmc import cdr_fast
 from quad_sim.apps import bag_play
 from quad_sim.bag import BagReader, BagWriter
-from quad_sim.ros_common import DATA_QOS, stamp_ns
+from quad_sim.cdr import joint_velocity, stamp_ns
+from quad_sim.ros_common import DATA_QOS
 from recorded_run import fresh_domain, recorded_run, stop
 
 PLAY = [sys.executable, '-m', 'quad_sim.apps.bag_play']
@@ -115,7 +115,7 @@ def test_bad_input_exit_2(run_bag, argv, text):
 def _recorded_commands(bag):
     out = {}
     for _, _, data in BagReader(bag).messages(['/rotor_cmd']):
-        t, v = cdr_fast.joint_state_velocity(data)
+        t, v = joint_velocity(data)
         out[t] = v
     return out
 

@@ -43,9 +43,10 @@ from quad_bsmc.controllers import Controller, default_params
 from quad_sim import config as qc
 from quad_sim import model as qm
 from quad_sim import scenarios as qs
+from quad_sim.cdr import stamp_ns
 from quad_sim.frames import N_ODOM, O_QUAT, odom_to_state, state_to_odom
 from quad_sim.messages import odom_msg, reference_msg, reference_rows
-from quad_sim.ros_common import DATA_QOS, LATCHED_QOS, stamp_ns
+from quad_sim.ros_common import DATA_QOS, LATCHED_QOS
 from quad_sim.trajectories import (N_REF, N_REF_CTRL, R_P, R_PSI, TRAJ_CIRCLE, TRAJ_PARAMS,
                                    traj_eval)
 

@@ -562,16 +562,16 @@ def plant_topics(bag):
     bag, from /rotor_speeds and /odom (load_run keeps only the steps the controller answered).
     """
     from types import SimpleNamespace
-    from quad_bsmc import cdr_fast
+    from quad_sim import cdr
     from quad_sim.bag import BagReader
     from quad_sim.frames import odom_to_state
     speeds, odom = {}, {}
     for topic, _, raw in BagReader(bag).messages(['/rotor_speeds', '/odom']):
         if topic == '/rotor_speeds':
-            t, w = cdr_fast.joint_state_velocity(raw)
+            t, w = cdr.joint_velocity(raw)
             speeds[t] = tuple(w)
         else:
-            t, o = cdr_fast.odometry(raw)
+            t, o = cdr.odometry(raw)
             m = np.empty(12)
             odom_to_state(o, m)
             odom[t] = m

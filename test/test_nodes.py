@@ -14,9 +14,10 @@ from trajectory_msgs.msg import MultiDOFJointTrajectory
 from quad_bsmc.nodes.controller import ControllerNode
 from quad_bsmc.controllers import Controller, default_params
 from quad_sim import model as qm
+from quad_sim.cdr import stamp_ns
 from quad_sim.frames import N_ODOM, odom_to_state, state_to_odom
 from quad_sim.messages import odom_msg, reference_msg, reference_rows
-from quad_sim.ros_common import DATA_QOS, LATCHED_QOS, stamp_ns
+from quad_sim.ros_common import DATA_QOS, LATCHED_QOS
 from quad_sim.trajectories import N_REF, TRAJ_CIRCLE, traj_eval
 
 DT_NS = 1_000_000

@@ -39,16 +39,16 @@ from nav_msgs.msg import Odometry
 from quad_bsmc import control_core as cc
 from quad_bsmc.controllers import (check_consistency, CONTROLLER_NODE, CONTROLLER_SPECS,
                                    Controller, default_params)
+from quad_sim import cdr
 from quad_sim.cli import EXIT_USAGE
 from quad_sim.config import ConfigError, PLANT_SPECS, validate, defaults
 from quad_sim.frames import N_ODOM, O_QUAT, odom_to_state, quat_to_euler
-from quad_sim.messages import FIELD_LIMIT, odom_array, odom_problem, reference_rows
-from quad_sim.ros_common import (cdr_odometry, cdr_trajectory_points, CdrTemplate, current_values,
-                                 DATA_QOS, declare_specs, deserialize_checked, flush_publishers,
-                                 init_ros, LATCHED_QOS, make_executor, rotor_joint_template,
-                                 rotor_joint_values, SimTime, spin_until_stopped, stamp_ns,
-                                 Throttle)
-from quad_sim.trajectories import N_REF_CTRL, R_A, R_DDPSI, R_DPSI, R_P, R_PSI, R_V
+from quad_sim.messages import reference_rows
+from quad_sim.ros_common import (CdrTemplate, current_values, DATA_QOS, declare_specs,
+                                 deserialize_checked, flush_publishers, init_ros, LATCHED_QOS,
+                                 make_executor, rotor_joint_template, rotor_joint_values,
+                                 SimTime, spin_until_stopped, Throttle)
+from quad_sim.trajectories import N_REF_CTRL, R_P, R_PSI
 
 STATE_LABELS = ('stamp_s',) + cc.OUT_LABELS
 PENDING_MAX = 1000  # states kept while their reference point has not arrived
@@ -62,40 +62,26 @@ def fast_reference_rows(data):
     its CDR bytes (no message objects), or None if a point is invalid (reference_rows then
     says why).
 
-    :raises ValueError: a layout other than one transform, velocity and acceleration per point
+    :raises ValueError: bytes quad_sim.cdr does not read (cdr.CdrError)
     """
-    t0, points = cdr_trajectory_points(data)
-    if not points:
-        return []
-    a = np.array([p[:-1] for p in points])
-    r = np.zeros((len(points), N_REF_CTRL))
-    r[:, R_P:R_P + 3] = a[:, 0:3]
-    e = np.empty(3)
-    for i in range(len(points)):
-        quat_to_euler(a[i, 3], a[i, 4], a[i, 5], a[i, 6], e)
-        r[i, R_PSI] = e[2]
-    r[:, R_V:R_V + 3] = a[:, 7:10]
-    r[:, R_DPSI] = a[:, 12]
-    r[:, R_A:R_A + 3] = a[:, 13:16]
-    r[:, R_DDPSI] = a[:, 18]
-    qn = np.array([math.hypot(*p[3:7]) for p in points])  # as reference_rows: no overflow
-    if not (np.all(np.abs(r) <= FIELD_LIMIT) and np.all(np.abs(qn - 1.0) <= 1e-3)):
-        return None   # (NaN fails every comparison)
-    return [(t0 + p[-1], r[i]) for i, p in enumerate(points)]
+    t0, points = cdr.trajectory_points(data)
+    try:
+        return cdr.reference_rows(t0, points)
+    except ValueError:
+        return None
 
 
 def reference_span(data):
     """Return (first, last) point times [ns] of a serialized reference, None if none."""
     try:
-        t0, points = cdr_trajectory_points(data)
-        times = [t0 + p[-1] for p in points]
+        t0, points = cdr.trajectory_points(data)
     except ValueError:
         try:
-            msg = deserialize_checked(data, MultiDOFJointTrajectory)
+            t0, points = cdr.trajectory_points_msg(deserialize_checked(data,
+                                                                       MultiDOFJointTrajectory))
         except ValueError:
             return None
-        t0 = stamp_ns(msg.header.stamp)
-        times = [t0 + stamp_ns(p.time_from_start) for p in msg.points]
+    times = [t0 + p[0] for p in points]
     return (min(times), max(times)) if times else None
 
 
@@ -161,7 +147,7 @@ class ControllerNode(Node):
         self._cmd = rotor_joint_template()
         att = Vector3Stamped()
         att.header.frame_id = 'odom'
-        self._att = CdrTemplate(att, 'header.stamp', ('vector.x', 'vector.y', 'vector.z'))
+        self._att = CdrTemplate(att, 'header.stamp', cdr.VECTOR3_FIELDS)
         n = len(STATE_LABELS)
         state = Float64MultiArray(data=[0.0] * n)
         state.layout.dim = [MultiArrayDimension(label=','.join(STATE_LABELS), size=n,
@@ -252,18 +238,16 @@ class ControllerNode(Node):
     def _on_odom(self, data):
         """Take a serialized odometry message: check it, answer it (or hold)."""
         try:
-            t, fields = cdr_odometry(data)
-            o = np.array(fields)
+            t, o = cdr.odometry(data)
         except ValueError:
             try:
-                msg = deserialize_checked(data, Odometry)
+                t, o = cdr.odometry_msg(deserialize_checked(data, Odometry))
             except ValueError as exc:
                 if self.refused_odom.hit():
                     self.get_logger().warning(f'refused odom ({exc}); {self.refused_odom.count}'
                                               ' refused so far; not answered (no stamp)')
                 return
-            t, o = stamp_ns(msg.header.stamp), odom_array(msg)
-        why = odom_problem(o)
+        why = cdr.odom_problem(o)
         if why:
             if self.refused_odom.hit():
                 self.get_logger().warning(f'refused odom ({why}); {self.refused_odom.count} '

@@ -43,16 +43,17 @@ from sensor_msgs.msg import JointState
 from quad_sim import failsafe
 from quad_sim import model as qm
 from quad_sim import sensors
+from quad_sim.cdr import joint_velocity, joint_velocity_msg, ODOM_FIELDS
 from quad_sim.cli import EXIT_DIVERGED, EXIT_SILENT, EXIT_USAGE
 from quad_sim.config import (ConfigError, defaults, load_yaml, config_path, ParamSpec,
                              PLANT_SPECS, validate, VEHICLE_SPECS)
 from quad_sim.disturbances import wind_array, wind_eval
 from quad_sim.frames import N_ODOM, state_to_odom, step_time
 from quad_sim.messages import odom_msg
-from quad_sim.ros_common import (cdr_joint_velocity, CdrTemplate, current_values, DATA_QOS,
-                                 declare_specs, deserialize_checked, flush_publishers, init_ros,
-                                 make_executor, MATCH_TIMEOUT, ODOM_FIELDS, rotor_joint_template,
-                                 rotor_joint_values, SimTime, stamp_ns, Stopped, Throttle)
+from quad_sim.ros_common import (CdrTemplate, current_values, DATA_QOS, declare_specs,
+                                 deserialize_checked, flush_publishers, init_ros, make_executor,
+                                 MATCH_TIMEOUT, rotor_joint_template, rotor_joint_values, SimTime,
+                                 Stopped, Throttle)
 
 NODE_NAME = 'plant_sim'
 RUN_SPECS = (
@@ -197,10 +198,10 @@ class PlantNode(Node):
         """Take a serialized rotor_cmd: check it, keep it if it answers the current step."""
         try:
             try:
-                t, w = cdr_joint_velocity(data)
+                t, w = joint_velocity(data)
             except ValueError:
-                msg = deserialize_checked(data, JointState)   # other layouts; ValueError if bad
-                t, w = stamp_ns(msg.header.stamp), tuple(msg.velocity)
+                # other layouts; ValueError if bad
+                t, w = joint_velocity_msg(deserialize_checked(data, JointState))
             why = None
             if len(w) != 4:
                 why = f'{len(w)} rotor speeds (need 4)'

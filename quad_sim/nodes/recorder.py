@@ -17,7 +17,6 @@ complete chunk by quad_analyze / quad_sim.bag.recover_bag), 2 bad parameters or 
 cannot be created at start.
 """
 
-import struct
 import sys
 import time
 
@@ -25,16 +24,15 @@ import rclpy
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
-from rclpy.serialization import deserialize_message
 from std_msgs.msg import Float64MultiArray
 
+from quad_sim import cdr
 from quad_sim.bag import BagError, BagWriter
 from quad_sim.cli import EXIT_FAIL, EXIT_USAGE, signal_name
 from quad_sim.config import ConfigError, ParamSpec, validate
 from quad_sim.log_time import LogClock
-from quad_sim.ros_common import (cdr_float64_array_first, current_values, DATA_QOS,
-                                 declare_specs, init_ros, LATCHED_QOS, make_executor, SimTime,
-                                 spin_batched)
+from quad_sim.ros_common import (current_values, DATA_QOS, declare_specs, deserialize_checked,
+                                 init_ros, LATCHED_QOS, make_executor, SimTime, spin_batched)
 
 NODE_NAME = 'bag_recorder'
 # how a topic's log time is chosen (quad_sim.log_time): at its simulation-time stamp (the
@@ -65,7 +63,6 @@ REC_SPECS = (
     ParamSpec('drain_max', 'float', 'on stop, take late messages for at most this long', 's',
               0.0, 3600.0),
 )
-_STAMP = struct.Struct('<iI')
 BATCH_PERIOD = 0.01  # [s] wall time between bursts of taking messages (they queue in DDS)
 
 
@@ -79,17 +76,6 @@ def _qos_yaml(q):
             f'  lifespan:\n    sec: 2147483647\n    nsec: 4294967295\n  liveliness: 1\n'
             f'  liveliness_lease_duration:\n    sec: 2147483647\n    nsec: 4294967295\n'
             f'  avoid_ros_namespace_conventions: false\n')
-
-
-def header_stamp_ns(data):
-    """
-    Return the stamp [ns] at the start of a CDR message (header.stamp or Clock.clock).
-
-    Every stamped message begins with builtin_interfaces/Time right after the 4-byte CDR
-    encapsulation header.
-    """
-    sec, nsec = _STAMP.unpack_from(data, 4)
-    return sec * 1_000_000_000 + nsec
 
 
 class RecorderNode(Node):
@@ -131,8 +117,8 @@ class RecorderNode(Node):
             if rule == STATE_STAMP:
                 stamp = _state_stamp_ns(data)
             else:
-                stamp = header_stamp_ns(data)
-        except (struct.error, IndexError, ValueError, OverflowError, TypeError):
+                stamp = cdr.stamp(data)
+        except (ValueError, OverflowError, TypeError):
             stamp = None  # unreadable: logged at the clock and counted
         if rule == CLOCK:
             t = lc.clock(topic, stamp)
@@ -185,11 +171,10 @@ class RecorderNode(Node):
 def _state_stamp_ns(data):
     """Return controller_state's stamp_s (its first value) [ns], or None if it has none."""
     try:
-        first = cdr_float64_array_first(data)
+        values = cdr.float64_array(data, 1)
     except ValueError:
-        msg = deserialize_message(data, Float64MultiArray)
-        first = msg.data[0] if len(msg.data) else None
-    return int(round(first * 1e9)) if first is not None else None
+        values = cdr.float64_array_msg(deserialize_checked(data, Float64MultiArray))
+    return int(round(values[0] * 1e9)) if values else None
 
 
 def _msg_class(mtype):

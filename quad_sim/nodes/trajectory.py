@@ -21,13 +21,14 @@ from rclpy.serialization import deserialize_message
 from rosgraph_msgs.msg import Clock
 from trajectory_msgs.msg import MultiDOFJointTrajectory
 
+from quad_sim.cdr import stamp, stamp_ns
 from quad_sim.cli import EXIT_USAGE
 from quad_sim.config import ConfigError, config_path, defaults, ParamSpec, PLANT_SPECS, validate
 from quad_sim.frames import euler_to_quat, step_time
 from quad_sim.messages import reference_msg, WORLD_FRAME
-from quad_sim.ros_common import (cdr_stamp_ns, CdrTemplate, current_values, DATA_QOS,
-                                 declare_specs, flush_publishers, init_ros, LATCHED_QOS,
-                                 make_executor, set_stamp, SimTime, spin_batched, stamp_ns)
+from quad_sim.ros_common import (CdrTemplate, current_values, DATA_QOS, declare_specs,
+                                 flush_publishers, init_ros, LATCHED_QOS, make_executor,
+                                 set_stamp, SimTime, spin_batched)
 from quad_sim.scenarios import load_scenarios
 from quad_sim.trajectories import N_REF, R_A, R_DDPSI, R_DPSI, R_P, R_PSI, R_V, TRAJ_KINDS, \
     TRAJ_PARAMS, traj_eval, trajectory_array
@@ -180,7 +181,7 @@ class TrajectoryNode(Node):
 
     def _on_clock(self, data):
         try:
-            t = cdr_stamp_ns(data)
+            t = stamp(data)
         except ValueError:
             t = stamp_ns(deserialize_message(data, Clock).clock)
         self.clocks += 1

@@ -103,7 +103,18 @@ class VehicleParams:
 
     def hover_speed(self):
         """Return the rotor speed [rad/s] that holds a level vehicle still."""
-        return float(np.sqrt(self.mass * self.g / (4.0 * self.k_thrust)))
+        return hover_speed(self.mass, self.g, self.k_thrust)
+
+
+def hover_speed(mass, g, k_thrust):
+    """
+    Return the rotor speed [rad/s] that holds a level vehicle still: the exact inverse of the
+    mixer at U_1 = m g, U_2 = U_3 = U_4 = 0, w^2 = m g / (4 k) on every rotor (docs/MODEL.md
+    1.6). The plant's failsafe and the controller's hold (MODEL 2.9) both use it.
+
+    :param mass: [kg]; g: [m/s^2]; k_thrust: [N s^2]
+    """
+    return float(np.sqrt(mass * g / (4.0 * k_thrust)))
 
 
 @njit(cache=True, error_model='numpy', inline='always')

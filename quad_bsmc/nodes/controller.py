@@ -44,6 +44,7 @@ from quad_sim.cli import EXIT_USAGE
 from quad_sim.config import ConfigError, PLANT_SPECS, validate, defaults
 from quad_sim.frames import N_ODOM, O_QUAT, odom_to_state, quat_to_euler
 from quad_sim.messages import reference_rows
+from quad_sim.model import hover_speed
 from quad_sim.ros_common import (CdrTemplate, current_values, DATA_QOS, declare_specs,
                                  deserialize_checked, flush_publishers, init_ros, LATCHED_QOS,
                                  make_executor, rotor_joint_template, rotor_joint_values,
@@ -271,7 +272,7 @@ class ControllerNode(Node):
         if self.last_cmd is not None:
             return self.last_cmd
         p = self.ctrl.params
-        w = np.sqrt(p['vehicle.mass'] * p['vehicle.g'] / (4.0 * p['vehicle.k_thrust']))
+        w = hover_speed(p['vehicle.mass'], p['vehicle.g'], p['vehicle.k_thrust'])
         return np.full(4, min(w, p['vehicle.omega_max']))
 
     def _publish_fallback(self, t):

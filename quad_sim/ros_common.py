@@ -420,3 +420,15 @@ def flush_publishers(pubs, timeout=5.0):
         done = pub.wait_for_all_acked(Duration(seconds=left)) and done
     return done
 
+
+def message_class(mtype):
+    """Return the rclpy message class of 'pkg/msg/Name', or None if it is not installed."""
+    parts = (mtype or '').split('/')
+    if len(parts) != 3 or parts[1] != 'msg':
+        return None
+    try:
+        mod = __import__(f'{parts[0]}.msg', fromlist=[parts[2]])
+        return getattr(mod, parts[2])
+    except (ImportError, AttributeError):
+        return None
+

@@ -96,6 +96,29 @@ def test_selection_qos_and_schedule():
     assert ticks[-1][0] == pytest.approx(0.1)
 
 
+def test_recorded_qos_reads_back_with_rosbags_and_quad_bag_play(run_bag):
+    """The recorder stores each topic's offered QoS as quad_sim.bag.qos_profile_yaml writes
+    it (rosbag2's names): rosbags parses it, and quad_bag_play's qos_of (on what BagReader
+    gives) gets the recorded profile back: reference and reference_path reliable,
+    transient-local, keep-last 100; the data topics reliable, volatile, keep-all."""
+    from rosbags.interfaces import QosDurability, QosHistory, QosReliability
+    from rosbags.rosbag2 import Reader
+    with Reader(run_bag) as reader:
+        offered = {c.topic: c.ext.offered_qos_profiles for c in reader.connections}
+    ours = BagReader(str(run_bag)).topic_metadata
+    for topic in ('/reference', '/reference_path', '/odom', '/rotor_cmd', '/controller_state',
+                  '/clock', '/parameter_events'):
+        latched = topic in ('/reference', '/reference_path')
+        (qos,) = offered[topic]
+        assert qos.reliability == QosReliability.RELIABLE, topic
+        assert qos.durability == (QosDurability.TRANSIENT_LOCAL if latched
+                                  else QosDurability.VOLATILE), topic
+        assert qos.history == (QosHistory.KEEP_LAST if latched else QosHistory.KEEP_ALL), topic
+        assert qos.depth == 100 or not latched, topic   # keep-all: the depth is unused
+        assert bag_play.qos_of(topic, ours[topic]['offered_qos_profiles']) == (
+            True, latched, not latched, qos.depth), topic
+
+
 @pytest.mark.parametrize('argv, text', [
     (['/no/such/bag'], 'no such bag'),
     (['BAG', '--topics', '/nope'], 'not in the bag'),

@@ -129,18 +129,6 @@ def clock_ticks(begin_ns, end_ns, rate, hz):
 
 
 # --------------------------------------------------------------------------- ROS part
-def _msg_class(mtype):
-    """Return the rclpy message class of 'pkg/msg/Name', or None if it is not installed."""
-    parts = mtype.split('/')
-    if len(parts) != 3 or parts[1] != 'msg':
-        return None
-    try:
-        mod = __import__(f'{parts[0]}.msg', fromlist=[parts[2]])
-        return getattr(mod, parts[2])
-    except (ImportError, AttributeError):
-        return None
-
-
 class Player:
     """Publishers for the played topics of one bag, and the timed playback loop."""
 
@@ -151,6 +139,8 @@ class Player:
         :raises UsageError: a message type that is not installed
         """
         from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+
+        from quad_sim.ros_common import DATA_QOS, message_class
         self.node = node
         self.reader = reader
         self.topics = topics
@@ -159,7 +149,7 @@ class Player:
         self.pubs = {}
         for t in topics:
             mtype = reader.topics[t]
-            cls = _msg_class(mtype)
+            cls = message_class(mtype)
             if cls is None:
                 raise UsageError(f'cannot play {t}: message type {mtype or "(none)"} is not '
                                  'installed here (leave it out with --topics)')
@@ -178,8 +168,6 @@ class Player:
         self.clock_pub = None
         if synth_clock:
             from rosgraph_msgs.msg import Clock
-
-            from quad_sim.ros_common import DATA_QOS
             self.clock_pub = node.create_publisher(Clock, CLOCK, DATA_QOS)
             self._clock_msg = Clock()
         self.published = 0

@@ -27,12 +27,13 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPo
 from std_msgs.msg import Float64MultiArray
 
 from quad_sim import cdr
-from quad_sim.bag import BagError, BagWriter
+from quad_sim.bag import BagError, BagWriter, qos_profile_yaml
 from quad_sim.cli import EXIT_FAIL, EXIT_USAGE, signal_name
 from quad_sim.config import ConfigError, ParamSpec, validate
 from quad_sim.log_time import LogClock
 from quad_sim.ros_common import (current_values, DATA_QOS, declare_specs, deserialize_checked,
-                                 init_ros, LATCHED_QOS, make_executor, SimTime, spin_batched)
+                                 init_ros, LATCHED_QOS, make_executor, message_class, SimTime,
+                                 spin_batched)
 
 NODE_NAME = 'bag_recorder'
 # how a topic's log time is chosen (quad_sim.log_time): at its simulation-time stamp (the
@@ -66,18 +67,6 @@ REC_SPECS = (
 BATCH_PERIOD = 0.01  # [s] wall time between bursts of taking messages (they queue in DDS)
 
 
-def _qos_yaml(q):
-    """Return the offered_qos_profiles YAML text rosbag2 stores for a QoS profile."""
-    rel = 1 if q.reliability == ReliabilityPolicy.RELIABLE else 2
-    dur = 1 if q.durability == DurabilityPolicy.TRANSIENT_LOCAL else 2
-    hist = 2 if q.history == HistoryPolicy.KEEP_ALL else 1
-    return (f'- history: {hist}\n  depth: {q.depth}\n  reliability: {rel}\n'
-            f'  durability: {dur}\n  deadline:\n    sec: 2147483647\n    nsec: 4294967295\n'
-            f'  lifespan:\n    sec: 2147483647\n    nsec: 4294967295\n  liveliness: 1\n'
-            f'  liveliness_lease_duration:\n    sec: 2147483647\n    nsec: 4294967295\n'
-            f'  avoid_ros_namespace_conventions: false\n')
-
-
 class RecorderNode(Node):
     """Raw-subscription recorder writing quad_sim.bag.BagWriter."""
 
@@ -102,9 +91,9 @@ class RecorderNode(Node):
         self.subs = []
         for name, mtype, qos, rule in TOPICS:
             full = self.resolve_topic_name(name)
-            cid = self.writer.add_topic(full, mtype, _qos_yaml(qos))
+            cid = self.writer.add_topic(full, mtype, qos_profile_yaml(qos))
             self.subs.append(self.create_subscription(
-                _msg_class(mtype), name, self._make_cb(cid, full, rule), qos, raw=True))
+                message_class(mtype), name, self._make_cb(cid, full, rule), qos, raw=True))
         self.sim_time = SimTime(self)  # use_sim_time: fed from the /clock recording
 
     def _log_time(self, topic, rule, data):
@@ -175,12 +164,6 @@ def _state_stamp_ns(data):
     except ValueError:
         values = cdr.float64_array_msg(deserialize_checked(data, Float64MultiArray))
     return int(round(values[0] * 1e9)) if values else None
-
-
-def _msg_class(mtype):
-    pkg, _, name = mtype.split('/')
-    mod = __import__(f'{pkg}.msg', fromlist=[name])
-    return getattr(mod, name)
 
 
 def main(args=None):

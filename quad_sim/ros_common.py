@@ -1,6 +1,6 @@
 """
 Shared ROS 2 plumbing of the nodes: QoS, parameter declaration from ParamSpecs, stamps,
-serialized templates of the outgoing messages.
+serialized templates of the outgoing messages, and the main() of a node process (run_node).
 
 Of quad_sim, only this module, messages, the nodes and the ROS-facing front ends import rclpy.
 """
@@ -8,6 +8,7 @@ Of quad_sim, only this module, messages, the nodes and the ROS-facing front ends
 import math
 import os
 import struct
+import sys
 import time
 
 from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescriptor,
@@ -432,3 +433,41 @@ def message_class(mtype):
     except (ImportError, AttributeError):
         return None
 
+
+def run_node(name, make_node, run, exits, finish=None, args=None):
+    """
+    Run a node process and return its exit code: rclpy initialised with our signal handling
+    (init_ros), the node created and run, then always destroyed, and rclpy shut down.
+
+    :param name: the executable's name, which begins every line printed
+    :param make_node: callable(StopFlag) -> the node
+    :param run: callable(node, executor, StopFlag): the node's work (spin until stopped)
+    :param exits: {exception class: exit code} of the errors that end the process with the one
+        line 'name: error' on stderr; a code may be a callable(node, error) -> exit code,
+        called after the line is printed (node None: the error came while creating it)
+    :param finish: callable(node, code) -> exit code, run last before the node is destroyed
+        if it was created (after an error too)
+    :return: 0 after a normal end, SIGINT, SIGTERM or an external shutdown, else the code
+    """
+    import rclpy
+    from rclpy.executors import ExternalShutdownException
+    stop = init_ros(args)
+    node = None
+    code = 0
+    try:
+        node = make_node(stop)
+        run(node, make_executor(node), stop)
+    except tuple(exits) as exc:
+        print(f'{name}: {exc}', file=sys.stderr, flush=True)
+        code = next(c for cls, c in exits.items() if isinstance(exc, cls))
+        if callable(code):
+            code = code(node, exc)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        if node is not None:
+            if finish is not None:
+                code = finish(node, code)
+            node.destroy_node()
+        rclpy.try_shutdown()
+    return code

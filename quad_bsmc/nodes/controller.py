@@ -29,7 +29,6 @@ import numpy as np
 import rclpy
 from geometry_msgs.msg import Vector3Stamped
 from rcl_interfaces.msg import SetParametersResult
-from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray, MultiArrayDimension
@@ -46,9 +45,9 @@ from quad_sim.frames import N_ODOM, O_QUAT, odom_to_state, quat_to_euler
 from quad_sim.messages import reference_rows
 from quad_sim.model import hover_speed
 from quad_sim.ros_common import (CdrTemplate, current_values, DATA_QOS, declare_specs,
-                                 deserialize_checked, flush_publishers, init_ros, LATCHED_QOS,
-                                 make_executor, rotor_joint_template, rotor_joint_values,
-                                 SimTime, spin_until_stopped, Throttle)
+                                 deserialize_checked, flush_publishers, LATCHED_QOS,
+                                 rotor_joint_template, rotor_joint_values, run_node, SimTime,
+                                 spin_until_stopped, Throttle)
 from quad_sim.trajectories import N_REF_CTRL, R_P, R_PSI
 
 STATE_LABELS = ('stamp_s',) + cc.OUT_LABELS
@@ -340,32 +339,25 @@ class ControllerNode(Node):
         flush_publishers((self.pub_cmd, self.pub_att, self.pub_state), timeout)
 
 
+def _run(node, executor, stop):
+    spin_until_stopped(executor, stop)
+
+
+def _finish(node, code):
+    if rclpy.ok():
+        node.flush()
+    node.get_logger().info(
+        f'stopped after {node.steps} steps; refused odom {node.refused_odom.count}, '
+        f'refused reference {node.refused_ref.count}, steps on a held reference '
+        f'{node.held_ref.count}, held commands {node.fallbacks}, states dropped '
+        f'unanswered {node.dropped_odom.count}')
+    return code
+
+
 def main(args=None):
     """Run bsmc_controller."""
-    stop = init_ros(args)
-    node = None
-    code = 0
-    try:
-        node = ControllerNode()
-        executor = make_executor(node)
-        spin_until_stopped(executor, stop)
-    except ConfigError as exc:
-        print(f'bsmc_controller: {exc}', file=sys.stderr)
-        code = EXIT_USAGE
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    finally:
-        if node is not None:
-            if rclpy.ok():
-                node.flush()
-            node.get_logger().info(
-                f'stopped after {node.steps} steps; refused odom {node.refused_odom.count}, '
-                f'refused reference {node.refused_ref.count}, steps on a held reference '
-                f'{node.held_ref.count}, held commands {node.fallbacks}, states dropped '
-                f'unanswered {node.dropped_odom.count}')
-            node.destroy_node()
-        rclpy.try_shutdown()
-    return code
+    return run_node(CONTROLLER_NODE, lambda stop: ControllerNode(), _run,
+                    {ConfigError: EXIT_USAGE}, _finish, args)
 
 
 if __name__ == '__main__':

@@ -33,9 +33,7 @@ import sys
 import time
 
 import numpy as np
-import rclpy
 from geometry_msgs.msg import AccelStamped
-from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
@@ -51,8 +49,8 @@ from quad_sim.disturbances import wind_array, wind_eval
 from quad_sim.frames import N_ODOM, state_to_odom, step_time
 from quad_sim.messages import odom_msg
 from quad_sim.ros_common import (CdrTemplate, current_values, DATA_QOS, declare_specs,
-                                 deserialize_checked, flush_publishers, init_ros, make_executor,
-                                 MATCH_TIMEOUT, rotor_joint_template, rotor_joint_values, SimTime,
+                                 deserialize_checked, flush_publishers, MATCH_TIMEOUT,
+                                 rotor_joint_template, rotor_joint_values, run_node, SimTime,
                                  Stopped, Throttle)
 
 NODE_NAME = 'plant_sim'
@@ -376,15 +374,15 @@ class PlantNode(Node):
         flush_publishers([p for p in pubs if p is not None], timeout)
 
 
-def main(args=None):
-    """Run plant_sim."""
-    stop = init_ros(args)
-    node = None
-    code = 0
+def _make_node(stop):
+    node = PlantNode()
+    node.stop = stop
+    return node
+
+
+def _run(node, executor, stop):
+    """Wait for the peers, fly (lockstep or real time), flush and report."""
     try:
-        node = PlantNode()
-        node.stop = stop
-        executor = make_executor(node)
         node.wait_peers(executor)
         t0 = time.monotonic()
         if node.vals['lockstep']:
@@ -397,26 +395,21 @@ def main(args=None):
             f'done: {node.k} steps ({node.k * node.dt:.3f} s simulated) in {wall:.2f} s wall, '
             f'real-time factor {node.k * node.dt / max(wall, 1e-9):.2f}; refused commands '
             f'{node.refused.count}, stale commands {node.stale}{node.lateness()}')
-    except ConfigError as exc:
-        print(f'plant_sim: {exc}', file=sys.stderr)
-        code = EXIT_USAGE
-    except PeerSilent as exc:
-        print(f'plant_sim: {exc}', file=sys.stderr)
-        code = EXIT_SILENT
-    except Diverged as exc:
-        print(f'plant_sim: {exc}', file=sys.stderr)
-        node.flush()
-        code = EXIT_DIVERGED
     except Stopped:
         node.flush()
         node.get_logger().info(f'stopped at t = {node.k * node.dt:.3f} s{node.lateness()}')
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    finally:
-        if node is not None:
-            node.destroy_node()
-        rclpy.try_shutdown()
-    return code
+
+
+def _diverged(node, exc):
+    node.flush()
+    return EXIT_DIVERGED
+
+
+def main(args=None):
+    """Run plant_sim."""
+    return run_node(NODE_NAME, _make_node, _run,
+                    {ConfigError: EXIT_USAGE, PeerSilent: EXIT_SILENT, Diverged: _diverged},
+                    args=args)
 
 
 if __name__ == '__main__':

@@ -21,7 +21,6 @@ import sys
 import time
 
 import rclpy
-from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from std_msgs.msg import Float64MultiArray
@@ -32,8 +31,7 @@ from quad_sim.cli import EXIT_FAIL, EXIT_USAGE, signal_name
 from quad_sim.config import ConfigError, ParamSpec, validate
 from quad_sim.log_time import LogClock
 from quad_sim.ros_common import (current_values, DATA_QOS, declare_specs, deserialize_checked,
-                                 init_ros, LATCHED_QOS, make_executor, message_class, SimTime,
-                                 spin_batched)
+                                 LATCHED_QOS, message_class, run_node, SimTime, spin_batched)
 
 NODE_NAME = 'bag_recorder'
 # how a topic's log time is chosen (quad_sim.log_time): at its simulation-time stamp (the
@@ -166,54 +164,53 @@ def _state_stamp_ns(data):
     return int(round(values[0] * 1e9)) if values else None
 
 
+def _make_node(stop):
+    node = RecorderNode()
+    node.stop = stop
+    return node
+
+
+def _run(node, executor, stop):
+    """Record until stopped, then take what DDS still holds."""
+    print(f'bag_recorder: recording to {node.bag_path}', flush=True)
+    spin_batched(executor, stop, lambda: node.received, BATCH_PERIOD)
+    if node.write_error is None:
+        if stop.signum is not None:
+            print(f'bag_recorder: stopping on {signal_name(stop.signum)}: taking what '
+                  'DDS still holds, then closing the bag', flush=True)
+        node.last_rx_wall = time.monotonic()
+        if rclpy.ok():
+            node.drain(executor)
+
+
+def _finish(node, code):
+    """Close the bag; report what it holds (exit 1 if a write failed or closing did)."""
+    if node.write_error is not None:
+        try:
+            node.writer.close()  # releases the file; it stays unfinished
+        except BagError:
+            pass
+        print(node.write_failure(), file=sys.stderr, flush=True)
+        return EXIT_FAIL
+    try:
+        node.writer.close()
+    except BagError as exc:
+        print(f'bag_recorder: closing the bag failed: {exc}', file=sys.stderr, flush=True)
+        return EXIT_FAIL
+    print(f'bag_recorder: wrote {sum(node.writer.counts.values())} messages '
+          f'to {node.bag_path}', flush=True)
+    restamped = node.log_clock.restamp_summary()
+    if restamped:
+        print(f'bag_recorder: {restamped}', flush=True)
+    return code
+
+
 def main(args=None):
     """Run bag_recorder."""
-    stop = init_ros(args)
-    node = None
-    code = 0
-    try:
-        node = RecorderNode()
-        node.stop = stop
-        executor = make_executor(node)
-        print(f'bag_recorder: recording to {node.bag_path}', flush=True)
-        spin_batched(executor, stop, lambda: node.received, BATCH_PERIOD)
-        if node.write_error is None:
-            if stop.signum is not None:
-                print(f'bag_recorder: stopping on {signal_name(stop.signum)}: taking what '
-                      'DDS still holds, then closing the bag', flush=True)
-            node.last_rx_wall = time.monotonic()
-            if rclpy.ok():
-                node.drain(executor)
-    except (ConfigError, BagError) as exc:
-        print(f'bag_recorder: {exc}', file=sys.stderr, flush=True)
-        code = EXIT_USAGE if node is None else EXIT_FAIL
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    finally:
-        if node is not None:
-            if node.write_error is not None:
-                try:
-                    node.writer.close()  # releases the file; it stays unfinished
-                except BagError:
-                    pass
-                print(node.write_failure(), file=sys.stderr, flush=True)
-                code = EXIT_FAIL
-            else:
-                try:
-                    node.writer.close()
-                except BagError as exc:
-                    print(f'bag_recorder: closing the bag failed: {exc}', file=sys.stderr,
-                          flush=True)
-                    code = EXIT_FAIL
-                else:
-                    print(f'bag_recorder: wrote {sum(node.writer.counts.values())} messages '
-                          f'to {node.bag_path}', flush=True)
-                    restamped = node.log_clock.restamp_summary()
-                    if restamped:
-                        print(f'bag_recorder: {restamped}', flush=True)
-            node.destroy_node()
-        rclpy.try_shutdown()
-    return code
+    return run_node(NODE_NAME, _make_node, _run,
+                    {ConfigError: EXIT_USAGE,
+                     BagError: lambda node, exc: EXIT_USAGE if node is None else EXIT_FAIL},
+                    _finish, args)
 
 
 if __name__ == '__main__':

@@ -15,7 +15,6 @@ import numpy as np
 import rclpy
 from geometry_msgs.msg import PoseStamped
 from nav_msgs.msg import Path
-from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.serialization import deserialize_message
 from rosgraph_msgs.msg import Clock
@@ -27,8 +26,8 @@ from quad_sim.config import ConfigError, config_path, defaults, ParamSpec, PLANT
 from quad_sim.frames import euler_to_quat, step_time
 from quad_sim.messages import reference_msg, WORLD_FRAME
 from quad_sim.ros_common import (CdrTemplate, current_values, DATA_QOS, declare_specs,
-                                 flush_publishers, init_ros, LATCHED_QOS, make_executor,
-                                 set_stamp, SimTime, spin_batched)
+                                 flush_publishers, LATCHED_QOS, run_node, set_stamp, SimTime,
+                                 spin_batched)
 from quad_sim.scenarios import load_scenarios
 from quad_sim.trajectories import N_REF, R_A, R_DDPSI, R_DPSI, R_P, R_PSI, R_V, TRAJ_KINDS, \
     TRAJ_PARAMS, traj_eval, trajectory_array
@@ -197,27 +196,20 @@ class TrajectoryNode(Node):
         flush_publishers((self.pub_ref, self.pub_path), timeout)
 
 
+def _run(node, executor, stop):
+    spin_batched(executor, stop, lambda: node.clocks, BATCH_PERIOD)
+
+
+def _finish(node, code):
+    if rclpy.ok():
+        node.flush()
+    return code
+
+
 def main(args=None):
     """Run trajectory_generator."""
-    stop = init_ros(args)
-    node = None
-    code = 0
-    try:
-        node = TrajectoryNode()
-        executor = make_executor(node)
-        spin_batched(executor, stop, lambda: node.clocks, BATCH_PERIOD)
-    except ConfigError as exc:
-        print(f'trajectory_generator: {exc}', file=sys.stderr)
-        code = EXIT_USAGE
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    finally:
-        if node is not None:
-            if rclpy.ok():
-                node.flush()
-            node.destroy_node()
-        rclpy.try_shutdown()
-    return code
+    return run_node(NODE_NAME, lambda stop: TrajectoryNode(), _run, {ConfigError: EXIT_USAGE},
+                    _finish, args)
 
 
 if __name__ == '__main__':

@@ -7,7 +7,6 @@ import pkgutil
 import subprocess
 import sys
 
-import pytest
 
 import quad_bsmc
 import quad_sim

@@ -18,24 +18,21 @@ complete chunk by quad_analyze / quad_sim.bag.recover_bag), 2 bad parameters or 
 cannot be created at start.
 """
 
-import struct
 import sys
 import time
 
 import rclpy
-from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
-from rclpy.serialization import deserialize_message
 from std_msgs.msg import Float64MultiArray
 
-from quad_sim.bag import BagError, BagWriter
+from quad_sim import cdr
+from quad_sim.bag import BagError, BagWriter, qos_profile_yaml
 from quad_sim.cli import EXIT_FAIL, EXIT_USAGE, signal_name
 from quad_sim.config import ConfigError, ParamSpec, validate
 from quad_sim.log_time import LogClock
-from quad_sim.ros_common import (cdr_float64_array_first, current_values, DATA_QOS,
-                                 declare_specs, init_ros, LATCHED_QOS, make_executor, SimTime,
-                                 spin_batched)
+from quad_sim.ros_common import (current_values, DATA_QOS, declare_specs, deserialize_checked,
+                                 LATCHED_QOS, message_class, run_node, SimTime, spin_batched)
 
 NODE_NAME = 'bag_recorder'
 # how a topic's log time is chosen (quad_sim.log_time): at its simulation-time stamp (the
@@ -66,31 +63,7 @@ REC_SPECS = (
     ParamSpec('drain_max', 'float', 'on stop, take late messages for at most this long', 's',
               0.0, 3600.0),
 )
-_STAMP = struct.Struct('<iI')
 BATCH_PERIOD = 0.01  # [s] wall time between bursts of taking messages (they queue in DDS)
-
-
-def _qos_yaml(q):
-    """Return the offered_qos_profiles YAML text rosbag2 stores for a QoS profile."""
-    rel = 1 if q.reliability == ReliabilityPolicy.RELIABLE else 2
-    dur = 1 if q.durability == DurabilityPolicy.TRANSIENT_LOCAL else 2
-    hist = 2 if q.history == HistoryPolicy.KEEP_ALL else 1
-    return (f'- history: {hist}\n  depth: {q.depth}\n  reliability: {rel}\n'
-            f'  durability: {dur}\n  deadline:\n    sec: 2147483647\n    nsec: 4294967295\n'
-            f'  lifespan:\n    sec: 2147483647\n    nsec: 4294967295\n  liveliness: 1\n'
-            f'  liveliness_lease_duration:\n    sec: 2147483647\n    nsec: 4294967295\n'
-            f'  avoid_ros_namespace_conventions: false\n')
-
-
-def header_stamp_ns(data):
-    """
-    Return the stamp [ns] at the start of a CDR message (header.stamp or Clock.clock).
-
-    Every stamped message begins with builtin_interfaces/Time right after the 4-byte CDR
-    encapsulation header.
-    """
-    sec, nsec = _STAMP.unpack_from(data, 4)
-    return sec * 1_000_000_000 + nsec
 
 
 class RecorderNode(Node):
@@ -117,9 +90,9 @@ class RecorderNode(Node):
         self.subs = []
         for name, mtype, qos, rule in TOPICS:
             full = self.resolve_topic_name(name)
-            cid = self.writer.add_topic(full, mtype, _qos_yaml(qos))
+            cid = self.writer.add_topic(full, mtype, qos_profile_yaml(qos))
             self.subs.append(self.create_subscription(
-                _msg_class(mtype), name, self._make_cb(cid, full, rule), qos, raw=True))
+                message_class(mtype), name, self._make_cb(cid, full, rule), qos, raw=True))
         self.sim_time = SimTime(self)  # use_sim_time: fed from the /clock recording
 
     def _log_time(self, topic, rule, data):
@@ -132,8 +105,8 @@ class RecorderNode(Node):
             if rule == STATE_STAMP:
                 stamp = _state_stamp_ns(data)
             else:
-                stamp = header_stamp_ns(data)
-        except (struct.error, IndexError, ValueError, OverflowError, TypeError):
+                stamp = cdr.stamp(data)
+        except (ValueError, OverflowError, TypeError):
             stamp = None  # unreadable: logged at the clock and counted
         if rule == CLOCK:
             t = lc.clock(topic, stamp)
@@ -214,67 +187,59 @@ class RecorderNode(Node):
 def _state_stamp_ns(data):
     """Return controller_state's stamp_s (its first value) [ns], or None if it has none."""
     try:
-        first = cdr_float64_array_first(data)
+        values = cdr.float64_array(data, 1)
     except ValueError:
-        msg = deserialize_message(data, Float64MultiArray)
-        first = msg.data[0] if len(msg.data) else None
-    return int(round(first * 1e9)) if first is not None else None
+        values = cdr.float64_array_msg(deserialize_checked(data, Float64MultiArray))
+    return int(round(values[0] * 1e9)) if values else None
 
 
-def _msg_class(mtype):
-    pkg, _, name = mtype.split('/')
-    mod = __import__(f'{pkg}.msg', fromlist=[name])
-    return getattr(mod, name)
+def _make_node(stop):
+    node = RecorderNode()
+    node.stop = stop
+    return node
+
+
+def _run(node, executor, stop):
+    """Record until stopped, then take what DDS still holds."""
+    print(f'bag_recorder: recording to {node.bag_path}', flush=True)
+    spin_batched(executor, stop, lambda: node.received, BATCH_PERIOD)
+    if node.write_error is None:
+        if stop.signum is not None:
+            print(f'bag_recorder: stopping on {signal_name(stop.signum)}: taking what '
+                  'DDS still holds, then closing the bag', flush=True)
+        node.last_rx_wall = time.monotonic()
+        if rclpy.ok():
+            node.drain(executor)
+
+
+def _finish(node, code):
+    """Close the bag; report what it holds (exit 1 if a write failed or closing did)."""
+    if node.write_error is not None:
+        try:
+            node.writer.close()  # releases the file; it stays unfinished
+        except BagError:
+            pass
+        print(node.write_failure(), file=sys.stderr, flush=True)
+        return EXIT_FAIL
+    try:
+        node.writer.close()
+    except BagError as exc:
+        print(f'bag_recorder: closing the bag failed: {exc}', file=sys.stderr, flush=True)
+        return EXIT_FAIL
+    print(f'bag_recorder: wrote {sum(node.writer.counts.values())} messages '
+          f'to {node.bag_path}', flush=True)
+    restamped = node.log_clock.restamp_summary()
+    if restamped:
+        print(f'bag_recorder: {restamped}', flush=True)
+    return code
 
 
 def main(args=None):
     """Run bag_recorder."""
-    stop = init_ros(args)
-    node = None
-    code = 0
-    try:
-        node = RecorderNode()
-        node.stop = stop
-        executor = make_executor(node)
-        print(f'bag_recorder: recording to {node.bag_path}', flush=True)
-        spin_batched(executor, stop, lambda: node.received, BATCH_PERIOD)
-        if node.write_error is None:
-            if stop.signum is not None:
-                print(f'bag_recorder: stopping on {signal_name(stop.signum)}: taking what '
-                      'DDS still holds, then closing the bag', flush=True)
-            node.last_rx_wall = time.monotonic()
-            if rclpy.ok():
-                node.drain(executor)
-    except (ConfigError, BagError) as exc:
-        print(f'bag_recorder: {exc}', file=sys.stderr, flush=True)
-        code = EXIT_USAGE if node is None else EXIT_FAIL
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    finally:
-        if node is not None:
-            if node.write_error is not None:
-                try:
-                    node.writer.close()  # releases the file; it stays unfinished
-                except BagError:
-                    pass
-                print(node.write_failure(), file=sys.stderr, flush=True)
-                code = EXIT_FAIL
-            else:
-                try:
-                    node.writer.close()
-                except BagError as exc:
-                    print(f'bag_recorder: closing the bag failed: {exc}', file=sys.stderr,
-                          flush=True)
-                    code = EXIT_FAIL
-                else:
-                    print(f'bag_recorder: wrote {sum(node.writer.counts.values())} messages '
-                          f'to {node.bag_path}', flush=True)
-                    restamped = node.log_clock.restamp_summary()
-                    if restamped:
-                        print(f'bag_recorder: {restamped}', flush=True)
-            node.destroy_node()
-        rclpy.try_shutdown()
-    return code
+    return run_node(NODE_NAME, _make_node, _run,
+                    {ConfigError: EXIT_USAGE,
+                     BagError: lambda node, exc: EXIT_USAGE if node is None else EXIT_FAIL},
+                    _finish, args)
 
 
 if __name__ == '__main__':

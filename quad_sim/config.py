@@ -203,11 +203,21 @@ def flatten(tree, prefix=''):
 
 
 def nest(flat):
-    """Nest {'a.b.c': value} into nested dicts (the inverse of flatten)."""
+    """
+    Return {'a': {'b': v}} from {'a.b': v} (the inverse of flatten), in the order of flat.
+
+    A name that is also the prefix of another name ('a' and 'a.b'), or that has an empty part,
+    stays flat: both forms mean the same parameter names to the ROS parameter file parser.
+    """
+    names = set(flat)
     out = {}
-    for key, val in flat.items():
+    for name, val in flat.items():
+        parts = name.split('.')
+        clash = any('.'.join(parts[:i]) in names for i in range(1, len(parts)))
+        if clash or any(not p for p in parts):
+            out[name] = val
+            continue
         d = out
-        parts = key.split('.')
         for p in parts[:-1]:
             d = d.setdefault(p, {})
         d[parts[-1]] = val

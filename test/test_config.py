@@ -173,6 +173,18 @@ def test_validate_reports_the_missing_value():
         qc.validate(qc.VEHICLE_SPECS, veh, 'here')
 
 
+def test_nest_inverts_flatten_and_keeps_a_prefix_clash_flat():
+    """nest() undoes flatten() in the order given; a name that is also another's prefix, or
+    one with an empty part, stays flat (the one nest: the graph's and quad_param's files)."""
+    tree = {'plant': {'dt': 0.001, 'model': 'full'}, 'law': 'bsmc', 'bsmc': {'z': {'k1': 4.0}}}
+    flat = qc.flatten(tree)
+    assert qc.nest(flat) == tree and list(qc.nest(flat)) == ['plant', 'law', 'bsmc']
+    assert qc.nest({'a.b': 1, 'a.c': 2, 'd': 3}) == {'a': {'b': 1, 'c': 2}, 'd': 3}
+    assert qc.nest({'a': 1, 'a.b': 2}) == {'a': 1, 'a.b': 2}
+    assert qc.nest({'a.b.c': 1, 'a.b': 2}) == {'a.b.c': 1, 'a': {'b': 2}}
+    assert qc.nest({'a..b': 1, 'c.': 2}) == {'a..b': 1, 'c.': 2}
+
+
 def shipped_copy(tmp_path, name, edit):
     """Copy config_dir() into tmp_path with one file's text edited; return the directory."""
     out = tmp_path / 'config'

@@ -178,8 +178,8 @@ def test_value_conversion_and_yaml():
     assert param_cli.to_value([1, 2.5]).type == param_cli.DOUBLE_ARRAY
     with pytest.raises(param_cli.UsageError):
         param_cli.to_value([1, 'a'])
-    assert param_cli.nest({'a.b': 1, 'a.c': 2, 'd': 3}) == {'a': {'b': 1, 'c': 2}, 'd': 3}
-    assert param_cli.nest({'a': 1, 'a.b': 2}) == {'a': 1, 'a.b': 2}
+    assert yaml.safe_load(param_cli.params_yaml('/n', {'d': 3, 'a.c': 2, 'a.b': 1})) == {
+        '/n': {'ros__parameters': {'a': {'b': 1, 'c': 2}, 'd': 3}}}
     for v in (0.1, 1e-06, True, 'bsmc', [1.0, 2.0], 7):
         assert yaml.safe_load(param_cli.yaml_text(v)) == v
 

@@ -29,6 +29,7 @@ import uuid
 import yaml
 from quad_sim.cli import (EXIT_FAIL, EXIT_OK, EXIT_USAGE, split_ros_args, UsageError,
                           UsageParser)
+from quad_sim.config import nest
 
 _NODE_RE = re.compile(r'^(/[A-Za-z_][A-Za-z0-9_]*)+$')
 # ParameterType constants (rcl_interfaces/msg/ParameterType), without importing it here
@@ -155,30 +156,9 @@ def yaml_text(v):
     return text
 
 
-def nest(flat):
-    """
-    Return {'a': {'b': v}} from {'a.b': v}; a name that is also a prefix stays flat.
-
-    Both forms mean the same parameter names to the ROS parameter file parser.
-    """
-    names = set(flat)
-    out = {}
-    for name in sorted(flat):
-        parts = name.split('.')
-        clash = any('.'.join(parts[:i]) in names for i in range(1, len(parts)))
-        if clash or any(not p for p in parts):
-            out[name] = flat[name]
-            continue
-        d = out
-        for p in parts[:-1]:
-            d = d.setdefault(p, {})
-        d[parts[-1]] = flat[name]
-    return out
-
-
 def params_yaml(fqn, values):
     """Return the text of a ROS params file holding values {name: python value} of fqn."""
-    doc = {fqn: {'ros__parameters': nest(values)}}
+    doc = {fqn: {'ros__parameters': nest(dict(sorted(values.items())))}}
     return yaml.safe_dump(doc, sort_keys=False, default_flow_style=False, width=99)
 
 

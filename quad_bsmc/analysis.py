@@ -1,17 +1,18 @@
 """
-Bag analysis: per-step arrays and metrics from a recorded bag (no rclpy needed).
+Bag analysis: the per-step Record (quad_bsmc.record) and metrics of a recorded bag (no rclpy
+needed).
 
 Steps are aligned on the odometry stamps; every other topic is matched by stamp. The same
-quad_bsmc.metrics.compute() serves bags and in-process runs.
+Record type and the same quad_bsmc.metrics serve bags and in-process runs.
 """
 
 import os
-from dataclasses import dataclass, field
 
 import numpy as np
 
 from quad_bsmc import control_core as cc
 from quad_bsmc import metrics
+from quad_bsmc.record import Record
 from quad_sim.bag import BagReader
 from quad_sim.config import (defaults, load_param_file, validate, VEHICLE_SPECS)
 from quad_sim.frames import odom_to_state, quat_to_euler
@@ -38,38 +39,6 @@ def _decoder():
             return deserialize_message(data, cls)
         return dec
     return None
-
-
-@dataclass
-class RunData:
-    """
-    Per-step arrays of a recorded run (as closed_loop.Log, plus what only a bag has).
-
-    :param t: step times [s]; meas (N, 12) the odometry the controller was given; ref (N, 12);
-        att_ref (N, 2) [rad]; rotor_speeds (N, 4) [rad/s]; saturated (N,); out (N, N_OUT)
-        controller outputs; truth (N, 12) the true state from ground_truth, or None if the
-        bag has none (odometry without noise or delay is the true state)
-    """
-
-    t: np.ndarray
-    meas: np.ndarray
-    ref: np.ndarray
-    att_ref: np.ndarray
-    rotor_speeds: np.ndarray
-    saturated: np.ndarray
-    out: np.ndarray
-    dt: float
-    vehicle: dict
-    info: dict
-    warning: str = None
-    param_events: list = field(default_factory=list)
-    vehicle_source: str = ''
-    truth: np.ndarray = None
-
-    @property
-    def state(self):
-        """The true state (N, 12): ground_truth if recorded, else the odometry."""
-        return self.truth if self.truth is not None else self.meas
 
 
 def _param_value(v):
@@ -246,12 +215,12 @@ def _collect_generic(reader, topics, steps, tick):
 
 def load_run(bag, progress=None, decode_progress=None):
     """
-    Read a bag into RunData.
+    Read a bag into a quad_bsmc.record.Record.
 
     The messages are read straight from their CDR bytes (quad_bsmc.cdr_fast); a bag in
     another form (other types or encoding) is decoded in full instead, with the same result.
     Parameter changes (changed_parameters of /parameter_events, at their log time: the
-    simulation time the recorder received them) become RunData.param_events, a list of
+    simulation time the recorder received them) become Record.param_events, a list of
     (t [s], node, parameter name, new value).
 
     :param bag: bag directory or .mcap file
@@ -299,31 +268,23 @@ def load_run(bag, progress=None, decode_progress=None):
                 f'are not analysed ({late} after t = {keys[-1] * 1e-9:.3f} s)')
         warning = f'{warning}; {note}' if warning else note
     out = np.array([state.get(k, np.full(cc.N_OUT, np.nan)) for k in keys])
-    sat = np.nan_to_num(out[:, cc.O_SAT], nan=0.0) if len(out) else np.zeros(n)
     vehicle, vehicle_source = _vehicle_of(bag_dir)
+    info = _info_of(bag_dir)
     events = sorted(steps.events, key=lambda ev: ev[0])
-    return RunData(
+    diverged = bool(info.get('diverged', False))
+    return Record(
         t=np.array([k * 1e-9 for k in keys]),
         meas=np.array([odom[k] for k in keys]),
         ref=np.array([refs[k] for k in keys]),
         att_ref=np.array([att[k] for k in keys]),
+        out=out,
         rotor_speeds=np.array([speeds[k] for k in keys]),
-        saturated=sat, out=out, dt=dt_ns * 1e-9,
-        vehicle=vehicle, info=_info_of(bag_dir), warning=warning,
-        param_events=events, vehicle_source=vehicle_source,
-        truth=np.array([steps.truth[k] for k in keys]) if steps.truth else None)
+        dt=dt_ns * 1e-9, vehicle=vehicle,
+        truth=np.array([steps.truth[k] for k in keys]) if steps.truth else None,
+        diverged=diverged, diverged_at=info.get('diverged_at') if diverged else None,
+        info=info, warning=warning, param_events=events, vehicle_source=vehicle_source)
 
 
-def run_metrics(run, step_axes=()):
-    """Return the metrics dict of RunData (quad_analyze --json keys)."""
-    res = metrics.compute_on_vehicle(run.vehicle, run.t, run.state, run.ref, run.att_ref,
-                                     run.rotor_speeds, run.saturated, run.dt,
-                                     bool(run.info.get('diverged', False)), step_axes)
-    if run.info.get('diverged_at') is not None:
-        res['diverged_at'] = run.info['diverged_at']
-    return res
-
-
-def bag_metrics(bag, step_axes=()):
-    """Return the metrics dict of a bag."""
-    return run_metrics(load_run(bag), step_axes=step_axes)
+def bag_metrics(bag):
+    """Return the metrics dict of a bag (quad_bsmc.metrics.from_log of load_run(bag))."""
+    return metrics.from_log(load_run(bag))

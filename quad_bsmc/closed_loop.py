@@ -2,18 +2,18 @@
 In-process closed loop: plant + controller + trajectory + wind on the same cores the ROS
 nodes call, step for step as the lockstep graph runs them (no rclpy).
 
-run() returns a Log with what the bag records, so that metrics computed on either agree.
+run() returns a quad_bsmc.record.Record, the type quad_bsmc.analysis.load_run makes of a bag,
+so that metrics computed on either agree.
 The scenario's odometry noise and transport delay (quad_sim.sensors) act between the plant
 and the controller; both off, the loop is bit-identical to the ideal one.
 """
-
-from dataclasses import dataclass
 
 import numpy as np
 from numba import njit
 
 from quad_bsmc import control_core as cc
 from quad_bsmc.controllers import Controller
+from quad_bsmc.record import Record
 from quad_sim import model as qm
 from quad_sim import sensors
 from quad_sim.disturbances import wind_eval
@@ -91,34 +91,6 @@ def run_loop(p, dt, dt_ns, substeps, c, g, kind, tp, wp, n_steps, s0, div_angle,
                            log_meas, log_ref, log_out, log_w, log_d, np.zeros((0, 12)))
 
 
-@dataclass
-class Log:
-    """
-    Per-step record of a run (step k at t[k]).
-
-    :param t: time [s] (N,)
-    :param meas: measured state (N, 12) as decoded from odometry
-    :param ref: reference (N, 12)
-    :param out: controller outputs (N, N_OUT), labels control_core.OUT_LABELS
-    :param rotor_speeds: applied rotor speeds [rad/s] (N, 4)
-    :param disturbance: applied disturbance (N, 6)
-    :param dt: step [s]
-    :param diverged_at: time [s] of divergence, or None
-    :param truth: true state (N, 12) in the layout of meas (equal to meas without odometry
-        noise and delay); the metrics use it
-    """
-
-    t: np.ndarray
-    meas: np.ndarray
-    ref: np.ndarray
-    out: np.ndarray
-    rotor_speeds: np.ndarray
-    disturbance: np.ndarray
-    dt: float
-    diverged_at: float = None
-    truth: np.ndarray = None
-
-
 def run(scenario, vehicle, plant_opts, ctrl_params, x0=None):
     """
     Run a scenario in-process.
@@ -128,7 +100,7 @@ def run(scenario, vehicle, plant_opts, ctrl_params, x0=None):
     :param vehicle: dict of 'vehicle.*' parameters
     :param plant_opts: dict of 'plant.*' parameters
     :param ctrl_params: dict of controller parameters (law and vehicle.* are overridden)
-    :return: Log
+    :return: quad_bsmc.record.Record (vehicle: the run's, with the scenario's mass and tau_m)
     """
     veh = dict(vehicle)
     veh['vehicle.mass'] = scenario.mass
@@ -153,6 +125,7 @@ def run(scenario, vehicle, plant_opts, ctrl_params, x0=None):
     done = run_loop_sensed(p, dt, dt_ns, plant_opts['plant.substeps'], ctrl.c, ctrl.g, kind,
                            tp, wp, n, qm.initial_state(x0), plant_opts['plant.diverge_angle'],
                            plant_opts['plant.diverge_position'], std, dbuf, *logs)
-    logs = [a[:done] for a in logs]
-    return Log(*logs[:6], dt=dt, diverged_at=step_time(done, dt_ns) if done < n else None,
-               truth=logs[6])
+    t, meas, ref, out, w, d, truth = (a[:done] for a in logs)
+    return Record(t=t, meas=meas, ref=ref, att_ref=out[:, [cc.O_PHID, cc.O_THETAD]], out=out,
+                  rotor_speeds=w, dt=dt, vehicle=veh, truth=truth, disturbance=d,
+                  diverged=done < n, diverged_at=step_time(done, dt_ns) if done < n else None)

@@ -1,6 +1,7 @@
 """
-Performance metrics of a run (docs/MODEL.md 4.2 and 6): one implementation for the in-process
-runs, the bag analysis, the suite and the GA.
+Performance metrics of a run (docs/MODEL.md 4.2, 5 and 6): one implementation for the
+in-process runs, the bag analysis, the suite and the GA. from_log() takes a run's
+quad_bsmc.record.Record, the other functions arrays.
 
 Inputs are per-step arrays (step k at t[k], period dt):
     meas (N, 12) measured state, ref (N, 12) reference, att_ref (N, 2) raw desired roll and
@@ -157,24 +158,40 @@ def compute_on_vehicle(vehicle, t, state, ref, att_ref, rotor_speeds, saturated,
                    step_axes=step_axes)
 
 
-def from_log(log, vehicle, step_axes=()):
+def step_axes(ref):
     """
-    Return the metrics of an in-process closed_loop.Log.
+    Return the axes (0 x, 1 y, 2 z) whose step metrics mean something: those whose position
+    reference is constant over the run, i.e. a step at t = 0 (docs/MODEL.md 5: the constant
+    parts of the references are steps at t = 0). A moving reference (the circle's x and y, the
+    helix's altitude ramp) has no rise time or overshoot. For the four trajectories of
+    docs/MODEL.md 5.1-5.4: set-point x, y, z; circle and figure-of-eight z; helix none.
 
-    Tracking errors are taken on the true state (log.truth) when the log has it: with
-    odometry noise or delay, what the controller measured (log.meas) is not where the
-    vehicle was. Without them the two are the same array values.
-
-    :param vehicle: dict of 'vehicle.*' parameters (mass is the run's mass)
+    :param ref: reference (N, 12) of the run
     """
-    from quad_bsmc import control_core as cc
-    state = getattr(log, 'truth', None)
-    if state is None:
-        state = log.meas
-    return compute_on_vehicle(vehicle, log.t, state, log.ref,
-                              log.out[:, [cc.O_PHID, cc.O_THETAD]], log.rotor_speeds,
-                              log.out[:, cc.O_SAT], log.dt, log.diverged_at is not None,
-                              step_axes)
+    ref = np.asarray(ref)
+    if len(ref) < 2:
+        return ()
+    return tuple(i for i in range(3) if float(np.ptp(ref[:, i])) < 1e-9)
+
+
+def from_log(rec, vehicle=None):
+    """
+    Return the metrics of a run's quad_bsmc.record.Record (in-process or from a bag):
+    compute_on_vehicle() on the true state (rec.state), step metrics on step_axes(rec.ref),
+    and 'diverged_at' [s] when the time of divergence is known.
+
+    With odometry noise or delay, what the controller measured (rec.meas) is not where the
+    vehicle was: the errors are taken on rec.truth when the record has it.
+
+    :param vehicle: dict of 'vehicle.*' parameters (mass is the run's mass); default
+        rec.vehicle
+    """
+    res = compute_on_vehicle(rec.vehicle if vehicle is None else vehicle, rec.t, rec.state,
+                             rec.ref, rec.att_ref, rec.rotor_speeds, rec.saturated, rec.dt,
+                             rec.diverged, step_axes(rec.ref))
+    if rec.diverged_at is not None:
+        res['diverged_at'] = rec.diverged_at
+    return res
 
 
 def remix(rotor_speeds, vehicle):

@@ -1,5 +1,5 @@
 """
-Analysis figures of recorded runs (quad_bsmc.analysis.RunData), as PNG files (no rclpy).
+Analysis figures of runs (quad_bsmc.record.Record), as PNG files (no rclpy).
 
 One figure each for position against reference, attitude against the commanded angles, the
 inputs U1..U4, the rotor speeds and the 3D path. Several runs (a comparison) are drawn in the
@@ -165,7 +165,7 @@ def save_figures(runs, out_dir, dpi=110):
     """
     Write every figure of the runs as PNG into out_dir; return {name: path}.
 
-    :param runs: list of (label, RunData); one label may be '' for a single run
+    :param runs: list of (label, Record); one label may be '' for a single run
     """
     plt = _plt()
     os.makedirs(out_dir, exist_ok=True)

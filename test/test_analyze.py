@@ -74,7 +74,9 @@ def test_json_has_interface_keys_and_equals_bag_metrics(run_bag):
     for key in ('iae', 'ise', 'itae'):
         assert set(m[key]) == {'x', 'y', 'z', 'phi', 'theta', 'psi', 'total'}
     assert m['diverged'] is False and m['duration_s'] == pytest.approx(DURATION)
-    ref = analysis.bag_metrics(str(run_bag), step_axes=(2,))
+    ref = analysis.bag_metrics(str(run_bag))
+    # the circle's x and y references move, its altitude is a step: step metrics of z only
+    assert set(m['step']) == set(ref['step']) == {'z'}
     # a 1 s run is shorter than the chattering window: undefined, null in JSON
     assert math.isnan(ref['chattering_index']) and m['chattering_index'] is None
     for key in METRIC_KEYS:

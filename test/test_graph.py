@@ -5,6 +5,7 @@ import os
 import subprocess
 import sys
 
+import numpy as np
 import pytest
 import yaml
 
@@ -12,6 +13,7 @@ import domains
 
 from quad_bsmc import closed_loop, metrics
 from quad_bsmc.controllers import default_params
+from quad_bsmc.record import Record
 from quad_sim.config import defaults, PLANT_SPECS, VEHICLE_SPECS
 from quad_sim.scenarios import get_scenario
 
@@ -163,6 +165,10 @@ def test_graph_with_noise_delay_and_lag_equals_in_process(tmp_path):
     m_bag = bag_metrics(str(bag))
     for axis, val in m_core['iae'].items():
         assert m_bag['iae'][axis] == pytest.approx(val, rel=1e-6, abs=0.0), axis
+    # one record type from both: the same per-step arrays under the same names
+    assert type(run) is type(log) is Record
+    for name in ('t', 'ref', 'att_ref', 'rotor_speeds', 'saturated', 'rotor_cmd', 'sliding'):
+        np.testing.assert_array_equal(getattr(run, name), getattr(log, name), err_msg=name)
     with Reader(bag) as reader:
         counts = {c.topic: c.msgcount for c in reader.connections}
     assert counts['/ground_truth'] == counts['/odom'] == int(round(dur / 0.001))

@@ -187,3 +187,30 @@ def test_remix_equals_mixer():
         ref = np.empty(4)
         mix(2.98e-6, 1.14e-7, 0.225, row * row, ref)
         assert np.allclose(u, ref, rtol=1e-14, atol=1e-15)
+
+
+# --- which axes have step metrics ---------------------------------------------------------------
+
+@pytest.mark.parametrize('name, axes', [('setpoint', (0, 1, 2)), ('circle', (2,)),
+                                        ('figure8', (2,)), ('helix', ())])
+def test_step_axes_are_those_of_model_md_5(name, axes):
+    """The reference of each trajectory of config/scenarios.yaml gives the axes docs/MODEL.md
+    5.1-5.4 reports step metrics for: set-point x, y, z; circle and figure-of-eight z; the
+    helix none (its altitude is a ramp)."""
+    from quad_sim.scenarios import get_scenario
+    from quad_sim.trajectories import N_REF, traj_eval
+    kind, tp = get_scenario(name).trajectory_arrays()
+    t = times(2.0)
+    ref = np.zeros((len(t), N_REF))
+    for k, tk in enumerate(t):
+        traj_eval(kind, tp, tk, ref[k])
+    assert metrics.step_axes(ref[:, :12]) == axes
+    assert metrics.step_axes(ref[:1, :12]) == ()      # one step: no step to measure
+
+
+def test_step_axes_see_a_ramp_of_one_micrometre():
+    """A reference moving by 1e-6 m over the run is not a step; a constant one is."""
+    ref = np.zeros((1000, 12))
+    ref[:, 0] = 1.0
+    ref[:, 1] = np.linspace(0.0, 1e-6, 1000)
+    assert metrics.step_axes(ref) == (0, 2)

@@ -103,12 +103,13 @@ def diverged_in_data(run):
 
 def analyse(bag, progress=True, notes=None):
     """
-    Read one bag and return (RunData, metrics dict with the extra keys of quad_analyze).
+    Read one bag and return (its Record, metrics dict with the extra keys of quad_analyze).
 
     :param notes: list to which one-line notes (recovery, defaults used) are appended
     :raises UsageError: no such bag, unreadable, or without the topics of a run
     """
-    from quad_bsmc.analysis import load_run, RUN_INFO, run_metrics
+    from quad_bsmc.analysis import load_run, RUN_INFO
+    from quad_bsmc.metrics import from_log
     from quad_sim.bag import BagError
     from quad_sim.config import ConfigError
     notes = [] if notes is None else notes
@@ -138,8 +139,7 @@ def analyse(bag, progress=True, notes=None):
     if not run.vehicle_source:
         notes.append(f'{bag}: no {os.path.basename("run_params.yaml")} beside the bag: '
                      'vehicle parameters are the config defaults')
-    kind_setpoint = len(run.ref) > 0 and float(np.ptp(run.ref[:, 0:3], axis=0).max()) < 1e-9
-    m = run_metrics(run, step_axes=(0, 1, 2) if kind_setpoint else (2,))
+    m = from_log(run)
     has_info = os.path.isfile(os.path.join(bag, RUN_INFO)) if os.path.isdir(bag) else False
     if not has_info:
         at = diverged_in_data(run)

@@ -132,7 +132,7 @@ def main(argv=None):
         return code or EXIT_FAIL
     print(f'bag: {bag_path}', flush=True)
     try:
-        m = bag_metrics(bag_path, step_axes=(0, 1, 2) if scn.kind == 'setpoint' else (2,))
+        m = bag_metrics(bag_path)
     except (BagError, ValueError, OSError) as exc:
         print(f'quad_bringup: cannot analyse {bag_path}: {exc}', file=sys.stderr)
         return code or EXIT_FAIL

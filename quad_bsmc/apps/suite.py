@@ -133,15 +133,6 @@ def controller_params(item):
     return cp
 
 
-def step_axes_of(scn):
-    """Return the axes (indices into AXES) whose step metrics the report shows."""
-    if scn.kind == 'setpoint':
-        return (0, 1, 2)
-    if scn.kind == 'helix':
-        return ()
-    return (2,)
-
-
 def has_sensor_model(scn):
     """Return True if the scenario has odometry noise or delay."""
     noise = scn.odom_noise or {}
@@ -219,7 +210,7 @@ def record_metrics(rec, scn):
     scales = metrics.vehicle_scales(v)
     m = metrics.compute_on_vehicle(v, rec.t, rec.state, rec.ref, rec.att_ref,
                                    rec.rotor_speeds, rec.saturated, rec.dt,
-                                   rec.diverged_at is not None, step_axes_of(scn))
+                                   rec.diverged_at is not None, metrics.step_axes(rec.ref))
     wmax = v['vehicle.omega_max']
     m['rotor_tv'], m['rotor_tv_each'] = metrics.rotor_tv(rec.t, rec.rotor_speeds, rec.dt, wmax)
     if len(rec.t):

@@ -14,6 +14,8 @@ import numpy as np
 AXES = ('x', 'y', 'z', 'phi', 'theta', 'psi')
 CHATTER_T0 = 5.0      # [s] window start of the chattering index, docs/MODEL.md 6
 HFR_CUTOFF = 5.0      # [Hz] docs/MODEL.md 6
+BOUND_T0 = 5.0        # [s] 'bounded' is judged after take-off (docs/MODEL.md 6 window start)
+BOUND_POS = 0.5       # [m] 'bounded': ‖p - p_d‖ stays below this for t >= BOUND_T0
 
 
 def tracking_errors(meas, ref, att_ref):

@@ -31,7 +31,10 @@ def _bringup(tmp_path, *extra, name='run'):
 
 
 def _json_of(stdout):
-    return json.loads(stdout[stdout.index('{'):])
+    """Return the JSON object printed after the bag line, parsed strictly (no NaN)."""
+    def no_constants(name):
+        raise AssertionError(f'{name} is not JSON')
+    return json.loads(stdout[stdout.index('{'):], parse_constant=no_constants)
 
 
 def _our_processes(marker):
@@ -72,6 +75,9 @@ def test_graph_metrics_equal_in_process_run(graph_run):
     assert m_graph['max_rotor_speed'] == pytest.approx(m_core['max_rotor_speed'], rel=1e-9)
     assert m_graph['duration_s'] == pytest.approx(DURATION)
     assert m_graph['diverged'] is False
+    # a run under the 5 s chattering window has no chattering index: null, not NaN
+    assert DURATION < metrics.CHATTER_T0 and m_graph['chattering_index'] is None
+    assert np.isnan(m_core['chattering_index'])
 
 
 def test_graph_bag_counts_and_types(graph_run):

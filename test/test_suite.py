@@ -351,6 +351,27 @@ def test_suite_graph_and_in_process_agree_on_one_short_run(tmp_path):
                                                         rel=1e-6)
 
 
+def test_suite_json_is_strict(tmp_path):
+    """Given --suite paper --only compare_smc,helix --duration 1.5 --in-process --json, the
+    printed results.json is strict JSON (the chattering index of a run shorter than its 5 s
+    window is null, not NaN); step metrics follow metrics.step_axes (circle z, helix none)."""
+    def refuse(name):
+        raise AssertionError(f'{name} is not JSON')
+    d = tmp_path / 'out'
+    res = subprocess.run([sys.executable, '-m', 'quad_bsmc.apps.bringup', '--suite', 'paper',
+                          '--only', 'compare_smc,helix', '--duration', '1.5', '--in-process',
+                          '--out', str(d), '--json', '--no-figures'], capture_output=True,
+                         text=True, timeout=300, env=dict(os.environ))
+    assert res.returncode == 0, res.stderr[-2000:]
+    doc = json.loads(res.stdout[res.stdout.index('{'):], parse_constant=refuse)
+    assert json.loads((d / 'results.json').read_text(), parse_constant=refuse) == doc
+    runs = {r['label']: r['metrics'] for r in doc['runs']}
+    assert set(runs) == {'compare_smc', 'helix'}
+    assert runs['compare_smc']['chattering_index'] is None
+    assert runs['compare_smc']['duration_s'] == pytest.approx(1.5)
+    assert set(runs['compare_smc']['step']) == {'z'} and 'step' not in runs['helix']
+
+
 def test_in_process_without_suite_is_bad_usage():
     """--in-process alone, or --suite with --law, exits 2 with one line."""
     for extra in (['--in-process'], ['--suite', 'paper', '--law', 'smc']):

@@ -17,16 +17,17 @@ as such and its error integrals are not printed as if they meant something.
 import argparse
 import base64
 import html
-import math
 import os
 import sys
 import tempfile
 
 import numpy as np
+
+from quad_bsmc import metrics_table
+from quad_bsmc.metrics_table import diverged_text
 from quad_sim.cli import (about, EXIT_FAIL, EXIT_OK, EXIT_USAGE, json_text, UsageError,
                           UsageParser)
 
-AXES = ('x', 'y', 'z', 'phi', 'theta', 'psi', 'total')
 PROGRESS_MIN_BYTES = 8 << 20     # show progress from this bag size on (about 15 s of run)
 REPORT_KINDS = {'.md': 'md', '.markdown': 'md', '.html': 'html', '.htm': 'html'}
 
@@ -158,18 +159,6 @@ def analyse(bag, progress=True, notes=None):
 
 
 # --------------------------------------------------------------------------- text output
-def _num(v, width=10):
-    if v is None:
-        return f'{"-":>{width}}'
-    if isinstance(v, bool):
-        return f'{("yes" if v else "no"):>{width}}'
-    if isinstance(v, (int, float)):
-        if not math.isfinite(v):
-            return f'{str(v):>{width}}'
-        return f'{v:>{width}.4g}'
-    return f'{str(v):>{width}}'
-
-
 def describe(m):
     """Return a one-line description of the run a metrics dict belongs to."""
     fmt = {'scenario': 'scenario {}', 'law': 'law {}', 'mass': 'mass {:g} kg',
@@ -183,44 +172,14 @@ def describe(m):
     return m['bag'] + (f' ({", ".join(bits)})' if bits else '')
 
 
-def _diverged_text(m):
-    at = m.get('diverged_at')
-    return 'DIVERGED' + (f' at t = {at:.3f} s' if isinstance(at, (int, float)) else '')
-
-
 def table(m):
-    """Return the metrics table of one run as text."""
+    """Return the metrics table of one run as text (quad_bsmc.metrics_table)."""
     lines = [f'bag  {describe(m)}']
     if m['diverged']:
-        lines.append(f'{_diverged_text(m)}: the vehicle left the flight envelope; error '
+        lines.append(f'{diverged_text(m)}: the vehicle left the flight envelope; error '
                      'integrals, chattering and saturation are not meaningful and not shown')
-        lines.append(f'{"max rotor speed":<20} {m["max_rotor_speed"]:.1f} rad/s')
-        lines.append(f'{"duration":<20} {m["duration_s"]:.3f} s recorded '
-                     f'(dt {m["dt"] * 1e3:g} ms)')
-    else:
-        lines.append(f'{"":6}' + ''.join(f'{a:>10}' for a in AXES))
-        for key in ('iae', 'ise', 'itae'):
-            lines.append(f'{key.upper():<6}' + ''.join(_num(m[key][a]) for a in AXES))
-        ci = m['chattering_index']
-        ci_note = ('' if isinstance(ci, float) and math.isfinite(ci)
-                   else '  (the window t >= 5 s is empty)')
-        lines.append(f'{"chattering index":<20} {_num(ci, 0).strip()}{ci_note} '
-                     f'(dt {m["dt"] * 1e3:g} ms)')
-        lines.append(f'{"saturation fraction":<20} {m["saturation_fraction"]:.4f}')
-        lines.append(f'{"max rotor speed":<20} {m["max_rotor_speed"]:.1f} rad/s')
-        lines.append(f'{"duration":<20} {m["duration_s"]:.3f} s')
-        for axis, sm in (m.get('step') or {}).items():
-            parts = []
-            for key, unit in (('rise_time', 's'), ('settling_time', 's')):
-                v = sm.get(key)
-                parts.append(f'{key.split("_")[0]} ' + (f'{v:.3f} {unit}' if v is not None
-                                                         else '-'))
-            ov = sm.get('overshoot')
-            parts.append('overshoot ' + (f'{100 * ov:.1f} %' if ov is not None else '-'))
-            lines.append(f'{"step " + axis:<20} ' + ', '.join(parts))
-        lines.append(f'{"diverged":<20} no')
-    lines.extend(_change_lines(m))
-    return '\n'.join(lines)
+    return ('\n'.join(lines) + '\n' + metrics_table.table([('', m)])
+            + '\n'.join(_change_lines(m)))
 
 
 def _change_lines(m):
@@ -233,56 +192,16 @@ def _change_lines(m):
     return out
 
 
-def _leaves(m):
-    """Yield (key, value) of the numeric metrics, in table order."""
-    for key in ('iae', 'ise', 'itae'):
-        for a in AXES:
-            yield f'{key}.{a}', m[key][a]
-    for key in ('chattering_index', 'saturation_fraction', 'max_rotor_speed', 'duration_s'):
-        yield key, m[key]
-    for axis, sm in (m.get('step') or {}).items():
-        for key in ('rise_time', 'settling_time', 'overshoot'):
-            yield f'step.{axis}.{key}', sm.get(key)
-
-
-def difference(ma, mb):
-    """Return {metric: B - A} of the numeric metrics (None where either is missing)."""
-    a, b = dict(_leaves(ma)), dict(_leaves(mb))
-    out = {}
-    for k, va in a.items():
-        vb = b.get(k)
-        ok = all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in (va, vb))
-        out[k] = (vb - va) if ok else None
-    return out
-
-
 def comparison(ma, mb):
-    """Return the side-by-side table of two runs as text."""
+    """Return the side-by-side table of two runs as text (B - A, relative change)."""
     lines = [f'A  {describe(ma)}', f'B  {describe(mb)}']
     for tag, m in (('A', ma), ('B', mb)):
         if m['diverged']:
-            lines.append(f'{tag}: {_diverged_text(m)}: its error metrics are not meaningful')
+            lines.append(f'{tag}: {diverged_text(m)}: its error metrics are not meaningful')
     if abs(ma['duration_s'] - mb['duration_s']) > 0.5 * max(ma['dt'], mb['dt']):
         lines.append(f'note: A covers {ma["duration_s"]:.3f} s, B {mb["duration_s"]:.3f} s: '
                      'the error integrals are over different spans')
-    lines.append(f'{"metric":<24}{"A":>12}{"B":>12}{"B - A":>12}{"change":>10}')
-    diff = difference(ma, mb)
-    b = dict(_leaves(mb))
-    for key, va in _leaves(ma):
-        vb = b.get(key)
-        hide = key.split('.')[0] in ('iae', 'ise', 'itae') or key in (
-            'chattering_index', 'saturation_fraction')
-        sa = 'diverged' if hide and ma['diverged'] else _num(va, 12).strip()
-        sb = 'diverged' if hide and mb['diverged'] else _num(vb, 12).strip()
-        d = diff.get(key)
-        if (hide and (ma['diverged'] or mb['diverged'])) or d is None:
-            sd, rel = '-', ''
-        else:
-            sd = _num(d, 12).strip()
-            rel = (f'{100.0 * d / abs(va):+.1f} %' if isinstance(va, (int, float)) and va
-                   and math.isfinite(va) and math.isfinite(d) else '')
-        lines.append(f'{key:<24}{sa:>12}{sb:>12}{sd:>12}{rel:>10}')
-    lines.append(f'{"diverged":<24}{_num(ma["diverged"], 12)}{_num(mb["diverged"], 12)}')
+    lines.append(metrics_table.table([('A', ma), ('B', mb)]).rstrip('\n'))
     for tag, m in (('A', ma), ('B', mb)):
         for line in _change_lines(m):
             lines.append(f'{tag} {line}')
@@ -290,28 +209,6 @@ def comparison(ma, mb):
 
 
 # --------------------------------------------------------------------------- report
-def _md_table(metrics_list, labels):
-    rows = ['| metric | ' + ' | '.join(labels) + (' | B - A |' if len(labels) == 2 else ' |'),
-            '|---|' + '---:|' * (len(labels) + (1 if len(labels) == 2 else 0))]
-    diff = difference(*metrics_list) if len(metrics_list) == 2 else {}
-    others = [dict(_leaves(m)) for m in metrics_list]
-    for key, _ in _leaves(metrics_list[0]):
-        cells = []
-        for m, leaves in zip(metrics_list, others):
-            hide = m['diverged'] and key.split('.')[0] in ('iae', 'ise', 'itae',
-                                                           'chattering_index',
-                                                           'saturation_fraction')
-            cells.append('diverged' if hide else _num(leaves.get(key), 0).strip())
-        if len(labels) == 2:
-            d = diff.get(key)
-            cells.append('-' if d is None else _num(d, 0).strip())
-        rows.append(f'| {key} | ' + ' | '.join(cells) + ' |')
-    rows.append('| diverged | ' + ' | '.join(_diverged_text(m) if m['diverged'] else 'no'
-                                             for m in metrics_list)
-                + (' | |' if len(labels) == 2 else ' |'))
-    return rows
-
-
 def write_report(path, metrics_list, labels, figures, notes):
     """
     Write a Markdown or HTML report of one or two runs.
@@ -331,7 +228,8 @@ def write_report(path, metrics_list, labels, figures, notes):
         md.append(f'> note: {n}')
     if notes:
         md.append('')
-    md.extend(_md_table(metrics_list, labels))
+    md.extend(metrics_table.table(list(zip(labels, metrics_list)), markdown=True)
+              .rstrip('\n').split('\n'))
     md.append('')
     md.append('## Parameter changes')
     md.append('')
@@ -471,7 +369,8 @@ def run(args, out=None, err=None):
         if len(mets) == 1:
             doc = mets[0]
         else:
-            doc = {'a': mets[0], 'b': mets[1], 'difference': difference(*mets)}
+            doc = {'a': mets[0], 'b': mets[1],
+                   'difference': metrics_table.difference(*mets)}
         out.write(json_text(doc) + '\n')
     else:
         out.write((table(mets[0]) if len(mets) == 1 else comparison(*mets)) + '\n')

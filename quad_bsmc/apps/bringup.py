@@ -11,16 +11,16 @@ Exit codes: 0 done, 1 a node failed (named on stderr), 2 bad input or an unusabl
 """
 
 import datetime
-import json
 import os
 import sys
 import time
 
 from quad_bsmc.analysis import bag_metrics
+from quad_bsmc.metrics_table import table
 from quad_bsmc.run_setup import node_params, run_of
 from quad_bsmc.apps.suite import main_from_bringup
 from quad_sim.bag import BagError
-from quad_sim.cli import EXIT_FAIL, EXIT_USAGE, UsageParser
+from quad_sim.cli import EXIT_FAIL, EXIT_USAGE, json_text, UsageParser
 from quad_sim.config import ConfigError, load_param_file
 from quad_sim.graph import run_graph
 from quad_sim.scenarios import get_scenario
@@ -88,21 +88,6 @@ def build_run(args):
 
 
 
-
-def print_metrics(m, as_json):
-    """Print the metrics as a table (or JSON)."""
-    if as_json:
-        print(json.dumps(m, indent=2))
-        return
-    axes = ('x', 'y', 'z', 'phi', 'theta', 'psi', 'total')
-    print('IAE  ' + ' '.join(f'{a:>9}' for a in axes))
-    print('     ' + ' '.join(f'{m["iae"][a]:9.4f}' for a in axes))
-    print(f'chattering index {m["chattering_index"]:.4g} (dt {m["dt"] * 1e3:g} ms), '
-          f'saturation fraction {m["saturation_fraction"]:.4f}, '
-          f'max rotor speed {m["max_rotor_speed"]:.1f} rad/s, '
-          f'duration {m["duration_s"]:.3f} s, diverged {m["diverged"]}')
-
-
 def main(argv=None):
     """Run quad_bringup."""
     args = parse_args(sys.argv[1:] if argv is None else argv)
@@ -141,10 +126,12 @@ def main(argv=None):
           f'{scn.mass:g} kg, wind {scn.wind_scale:g}: {m["duration_s"]:.3f} s simulated in '
           f'{wall:.1f} s wall')
     m['peak_rss_mib'] = info.get('peak_rss_mib', {})
-    if not args.json:
+    if args.json:
+        print(json_text(m))
+    else:
         print('peak memory [MiB]: ' + ', '.join(f'{n} {v:g}' for n, v in
                                                 m['peak_rss_mib'].items()))
-    print_metrics(m, args.json)
+        print(table([('', m)]), end='')
     return code
 
 

@@ -16,7 +16,6 @@ No model or gain is adjusted to fit the paper.
 """
 
 import datetime
-import json
 import math
 import os
 import re
@@ -28,14 +27,13 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from quad_bsmc import control_core as cc
-from quad_bsmc import metrics
-from quad_sim.cli import EXIT_DIVERGED, EXIT_OK
+from quad_bsmc import metrics, metrics_table
+from quad_bsmc.metrics import BOUND_POS, BOUND_T0
+from quad_sim.cli import EXIT_DIVERGED, EXIT_OK, json_text
 from quad_sim.config import ConfigError, defaults, PLANT_SPECS, validate, VEHICLE_SPECS
 from quad_sim.scenarios import load_suite
 
 AXES = metrics.AXES
-BOUND_T0 = 5.0        # [s] 'bounded' is judged after take-off (docs/MODEL.md 6 window start)
-BOUND_POS = 0.5       # [m] 'bounded': ‖p - p_d‖ stays below this for t >= BOUND_T0
 AGREE_REL = 1e-6      # [-] graph vs in-process agreement required on every metric
 SUMMARY_RUNS = ('compare_bsc', 'compare_smc', 'compare_bsmc')   # records kept for figures
 
@@ -382,18 +380,6 @@ def _git_describe():
         return None
 
 
-def _jsonable(x):
-    if isinstance(x, dict):
-        return {str(k): _jsonable(v) for k, v in x.items()}
-    if isinstance(x, (list, tuple)):
-        return [_jsonable(v) for v in x]
-    if isinstance(x, float) and not math.isfinite(x):
-        return None
-    if isinstance(x, (np.floating, np.integer)):
-        return _jsonable(x.item())
-    return x
-
-
 def write_json(results, path, meta):
     """Write every run's metrics (and the run's set-up) to a JSON file."""
     doc = {'meta': meta, 'runs': []}
@@ -407,7 +393,7 @@ def write_json(results, path, meta):
             'wall_s': r.wall_s, 'agreement': r.agreement, 'notes': r.notes,
             'metrics': r.metrics})
     with open(path, 'w', encoding='utf-8') as f:
-        json.dump(_jsonable(doc), f, indent=1)
+        f.write(json_text(doc, indent=1))
 
 
 # -- the report ---------------------------------------------------------------------------
@@ -1205,7 +1191,8 @@ def main_from_bringup(args):
 
 
 def print_table(results):
-    """Print the one-line-per-run summary to stdout."""
-    print(' | '.join(METRIC_HEADERS))
-    for r in results:
-        print(' | '.join(str(c) for c in _metrics_row(r)))
+    """Print the one-line-per-run summary to stdout (quad_bsmc.metrics_table)."""
+    print(metrics_table.table([(r.label, dict(r.metrics, law=r.scenario.law,
+                                              mass=r.scenario.mass,
+                                              wind_scale=r.scenario.wind_scale))
+                               for r in results], metrics_table.SUMMARY, by_run=True), end='')

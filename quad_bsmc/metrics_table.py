@@ -1,0 +1,213 @@
+"""
+The one way metrics are printed: the fields shown, their number format and the table (text
+or Markdown). quad_bringup and quad_analyze print one or two runs with table(); quad_analyze's
+report and the suite's README and summary use it too. JSON is quad_sim.cli.json_text (strict:
+a non-finite value, e.g. the chattering index of a run shorter than its window, is null).
+
+A field reads one value of a metrics dict (quad_bsmc.metrics) and shows it. With one or two
+runs the table has a row per field and a column per run (two runs: also B - A and the
+relative change); with more runs, a row per run and a column per field.
+"""
+
+import math
+from typing import Callable, NamedTuple
+
+from quad_bsmc.metrics import AXES, BOUND_T0, CHATTER_T0
+
+AXES_TOTAL = AXES + ('total',)
+ERROR_METRICS = ('iae', 'ise', 'itae', 'chattering_index', 'saturation_fraction')
+STEP_KEYS = ('rise_time', 'settling_time', 'overshoot')
+
+
+def fmt(v, nd=4):
+    """Format a value: '-' for None, yes/no for a bool, 'nan', nd decimals, or 3 significant
+    digits for a tiny or a huge number."""
+    if v is None:
+        return '-'
+    if isinstance(v, bool):
+        return 'yes' if v else 'no'
+    if not isinstance(v, (int, float)):
+        return str(v)
+    if not math.isfinite(v):
+        return 'nan'
+    if v != 0.0 and (abs(v) < 10 ** -(nd - 1) or abs(v) >= 1e5):
+        return f'{v:.3g}'
+    return f'{v:.{nd}f}'
+
+
+def pct(v):
+    """Format a fraction as a percentage ('-' for None)."""
+    return '-' if v is None else f'{100.0 * v:.2f} %'
+
+
+def _get(m, key):
+    """Return m's value at a dotted key ('iae.total'), or None if it has none."""
+    for part in key.split('.'):
+        if not isinstance(m, dict) or part not in m:
+            return None
+        m = m[part]
+    return m
+
+
+def diverged_text(m):
+    """Return 'no', or 'DIVERGED' and when, of a metrics dict."""
+    if not m.get('diverged'):
+        return 'no'
+    at = m.get('diverged_at')
+    return 'DIVERGED' + (f' at t = {at:.3f} s' if isinstance(at, (int, float)) else '')
+
+
+class Field(NamedTuple):
+    """
+    One shown metric.
+
+    :param header: row or column name
+    :param key: dotted key of the value in the metrics dict (also the key of difference())
+    :param show: value -> text (the key 'diverged' shows 'no' or when the run diverged)
+    :param error: an error metric, not meaningful (shown as 'diverged') for a diverged run
+    """
+
+    header: str
+    key: str
+    show: Callable = fmt
+    error: bool = False
+
+    def value(self, m):
+        """Return the field's value in the metrics dict m (None if absent)."""
+        return _get(m, self.key)
+
+    def text(self, m):
+        """Return the field's text for the metrics dict m."""
+        if self.error and m.get('diverged'):
+            return 'diverged'
+        return self.show(self.value(m))
+
+
+def detail_fields(ms):
+    """Return the fields of the per-run detail: IAE, ISE, ITAE per axis and total, chattering
+    index, saturation fraction, max rotor speed, duration, step metrics of the axes that have
+    them (in any of the metrics dicts ms)."""
+    out = [Field(f'{k}.{a}', f'{k}.{a}', error=True) for k in ('iae', 'ise', 'itae')
+           for a in AXES_TOTAL]
+    out += [Field('chattering_index', 'chattering_index', error=True),
+            Field('saturation_fraction', 'saturation_fraction', error=True),
+            Field('max_rotor_speed', 'max_rotor_speed', digits(1)),
+            Field('duration_s', 'duration_s', digits(3))]
+    axes = []
+    for m in ms:
+        axes += [a for a in (m.get('step') or {}) if a not in axes]
+    for a in axes:
+        out += [Field(f'step.{a}.{k}', f'step.{a}.{k}', pct if k == 'overshoot' else fmt)
+                for k in STEP_KEYS]
+    return out
+
+
+def per_input(v, spec='.2f'):
+    """Format a {u1..u4} dict as 'a / b / c / d' (format spec of each number)."""
+    return '-' if not v else ' / '.join(format(v[k], spec) for k in ('u1', 'u2', 'u3', 'u4'))
+
+
+def _g(v):
+    return '-' if v is None else f'{v:g}'
+
+
+def digits(nd):
+    """Return a show function: fmt with nd decimals."""
+    return lambda v: fmt(v, nd)
+
+
+DIVERGED = Field('diverged', 'diverged')
+# the one-line-per-run summary of the suite (its stdout and its report's table of every run)
+SUMMARY = (
+    Field('law', 'law', str), Field('mass [kg]', 'mass', _g), Field('wind', 'wind_scale', _g),
+    Field('IAE total', 'iae.total'), Field('ISE total', 'ise.total'),
+    Field('ITAE total', 'itae.total'), Field('CI [1/s]', 'chattering_index', digits(3)),
+    Field('HFR U1/U2/U3/U4', 'hfr', per_input),
+    Field('rotor TV [1/s]', 'rotor_tv', digits(3)),
+    Field('saturated', 'saturation_fraction', pct),
+    Field('max omega [rad/s]', 'max_rotor_speed', digits(0)),
+    Field(f'max err t>={BOUND_T0:g} s [m]', 'max_pos_error_after_t0', digits(3)),
+    DIVERGED,
+)
+
+
+def _is_number(v):
+    return isinstance(v, (int, float)) and not isinstance(v, bool)
+
+
+def difference(ma, mb, fields=None):
+    """Return {key: B - A} of the numeric fields (None where either is missing)."""
+    out = {}
+    for f in fields or detail_fields([ma]):
+        va, vb = f.value(ma), f.value(mb)
+        out[f.key] = (vb - va) if _is_number(va) and _is_number(vb) else None
+    return out
+
+
+def grid(headers, rows, markdown=False):
+    """Return rows of cells as a Markdown table, or as aligned text (first column left)."""
+    rows = [[str(c) for c in r] for r in rows]
+    if markdown:
+        out = ['| ' + ' | '.join(headers) + ' |', '|' + '---|' * len(headers)]
+        out += ['| ' + ' | '.join(r) + ' |' for r in rows]
+        return '\n'.join(out) + '\n'
+    width = [max(len(str(h)), *(len(r[i]) for r in rows)) for i, h in enumerate(headers)]
+    lines = []
+    for r in [list(headers)] + rows:
+        lines.append('  '.join(c.ljust(width[i]) if i == 0 else c.rjust(width[i])
+                               for i, c in enumerate(r)).rstrip())
+    return '\n'.join(lines) + '\n'
+
+
+def table(runs, fields=None, markdown=False, by_run=None):
+    """
+    Return the table of the metrics of some runs.
+
+    :param runs: list of (label, metrics dict); a label may be '' for a single run
+    :param fields: the Fields to show (default: detail_fields() and the divergence)
+    :param by_run: a row per run (default: when there are more than two runs)
+    """
+    ms = [m for _, m in runs]
+    fields = list(fields or detail_fields(ms) + [DIVERGED])
+    by_run = len(runs) > 2 if by_run is None else by_run
+    if by_run:
+        rows = [[label] + [_text(f, m) for f in fields] for label, m in runs]
+        return grid(['run'] + [f.header for f in fields], rows, markdown) + _notes(ms, markdown)
+    labels = [label or 'value' for label, _ in runs]
+    two = len(runs) == 2
+    rows = []
+    for f in fields:
+        row = [f.header] + [_text(f, m) for m in ms]
+        if two:
+            row += _change(f, *ms)
+        rows.append(row)
+    headers = ['metric'] + labels + (['B - A', 'change'] if two else [])
+    return grid(headers, rows, markdown) + _notes(ms, markdown)
+
+
+def _text(f, m):
+    return diverged_text(m) if f.key == 'diverged' else f.text(m)
+
+
+def _change(f, ma, mb):
+    va, vb = f.value(ma), f.value(mb)
+    hidden = f.error and (ma.get('diverged') or mb.get('diverged'))
+    if hidden or not (_is_number(va) and _is_number(vb)) or f.key == 'diverged':
+        return ['-', '']
+    d = vb - va
+    rel = (f'{100.0 * d / abs(va):+.1f} %' if va and math.isfinite(va) and math.isfinite(d)
+           else '')
+    return [f.show(d), rel]
+
+
+def _notes(ms, markdown):
+    """Return the footnotes: the step of the chattering index, an undefined one."""
+    dts = sorted({m['dt'] for m in ms if _is_number(m.get('dt'))})
+    out = []
+    if dts:
+        out.append('chattering index and TV at dt = ' + ', '.join(f'{d * 1e3:g}' for d in dts)
+                   + ' ms (they scale with 1/dt, docs/MODEL.md 6)')
+    if any(_is_number(m.get('chattering_index')) and not math.isfinite(m['chattering_index'])
+           for m in ms):
+        out.append(f'nan: fewer than 4 steps in the chattering window t >= {CHATTER_T0:g} s')
+    return ('\n' if markdown and out else '') + ''.join(f'{line}\n' for line in out)

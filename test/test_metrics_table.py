@@ -1,0 +1,103 @@
+"""
+The one metrics printer (quad_bsmc.metrics_table): what the tables of quad_bringup,
+quad_analyze and the suite show, on metrics dicts with known numbers.
+"""
+
+import json
+import math
+
+import pytest
+
+from quad_bsmc import metrics_table as mt
+from quad_sim.cli import json_text
+
+AXES7 = ('x', 'y', 'z', 'phi', 'theta', 'psi', 'total')
+
+
+def _m(scale=1.0, diverged=False, ci=12.5):
+    """A metrics dict as metrics.from_log returns it, numbers scaled by scale."""
+    per = {a: scale * (i + 1) * 0.1 for i, a in enumerate(AXES7)}
+    m = {'iae': dict(per), 'ise': {a: v / 10 for a, v in per.items()},
+         'itae': {a: v * 10 for a, v in per.items()}, 'chattering_index': ci,
+         'tv': {f'u{i}': 1.0 for i in range(1, 5)}, 'hfr': {f'u{i}': 0.25 * i for i in
+                                                             range(1, 5)},
+         'saturation_fraction': 0.0125, 'max_rotor_speed': 2859.25, 'duration_s': 50.0,
+         'dt': 0.001, 'diverged': diverged, 'step': {'z': {'rise_time': 1.2, 'settling_time':
+                                                           None, 'overshoot': 0.0379}}}
+    if diverged:
+        m['diverged_at'] = 37.722
+    return m
+
+
+def _rows(text):
+    return {ln.split()[0]: ln.split()[1:] for ln in text.splitlines() if ln.strip()}
+
+
+def test_one_run_has_a_row_per_metric_with_its_value():
+    """One run: a row per field (IAE/ISE/ITAE per axis, CI, saturation, max rotor speed,
+    duration, step metrics of the axes present), the value formatted once, and the dt."""
+    text = mt.table([('', _m())])
+    rows = _rows(text)
+    assert rows['metric'] == ['value']
+    assert rows['iae.total'] == ['0.7000'] and rows['itae.x'] == ['1.0000']
+    assert rows['ise.x'] == ['0.0100'] and rows['chattering_index'] == ['12.5000']
+    assert rows['max_rotor_speed'] == ['2859.2'] and rows['duration_s'] == ['50.000']
+    assert rows['step.z.rise_time'] == ['1.2000'] and rows['step.z.settling_time'] == ['-']
+    assert rows['step.z.overshoot'] == ['3.79', '%'] and rows['diverged'] == ['no']
+    assert 'step.x.rise_time' not in rows
+    assert 'at dt = 1 ms' in text and 'nan:' not in text
+
+
+def test_a_diverged_run_hides_its_error_metrics():
+    """A diverged run shows 'diverged' instead of its error integrals, CI and saturation,
+    keeps max rotor speed and duration, and says when it diverged."""
+    rows = _rows(mt.table([('', _m(diverged=True))]))
+    for key in ('iae.x', 'ise.total', 'itae.psi', 'chattering_index', 'saturation_fraction'):
+        assert rows[key] == ['diverged'], key
+    assert rows['max_rotor_speed'] == ['2859.2']
+    assert rows['diverged'] == ['DIVERGED', 'at', 't', '=', '37.722', 's']
+
+
+def test_two_runs_show_b_minus_a_and_the_change():
+    """Two runs: columns A, B, B - A and the relative change; difference() has the same
+    numbers, keyed as quad_analyze --json's 'difference'."""
+    ma, mb = _m(1.0), _m(1.5)
+    rows = _rows(mt.table([('A', ma), ('B', mb)]))
+    assert rows['metric'] == ['A', 'B', 'B', '-', 'A', 'change']
+    assert rows['iae.total'] == ['0.7000', '1.0500', '0.3500', '+50.0', '%']
+    d = mt.difference(ma, mb)
+    assert d['iae.total'] == pytest.approx(0.35) and d['chattering_index'] == 0.0
+    assert d['step.z.settling_time'] is None and 'diverged' not in d
+    assert {k for k in d if k.startswith('iae.')} == {f'iae.{a}' for a in AXES7}
+
+
+def test_many_runs_have_a_row_each_and_markdown_is_a_table():
+    """More than two runs: a row per run with the suite's summary fields; the Markdown form
+    has the same cells between pipes; an undefined CI is 'nan' with a footnote."""
+    runs = [(f'r{i}', dict(_m(i + 1.0), law='bsmc', mass=1.5, wind_scale=0.25, rotor_tv=0.5,
+                           max_pos_error_after_t0=0.02)) for i in range(3)]
+    runs[2][1]['chattering_index'] = float('nan')
+    text = mt.table(runs, mt.SUMMARY)
+    lines = text.splitlines()
+    assert lines[0].split()[:5] == ['run', 'law', 'mass', '[kg]', 'wind']
+    assert lines[1].split()[:5] == ['r0', 'bsmc', '1.5', '0.25', '0.7000']
+    assert lines[3].split()[4:8] == ['2.1000', '0.2100', '21.0000', 'nan']
+    assert 'nan: fewer than 4 steps' in text
+    md = mt.table(runs, mt.SUMMARY, markdown=True)
+    assert md.splitlines()[1] == '|' + '---|' * (1 + len(mt.SUMMARY))
+    assert md.splitlines()[2].startswith('| r0 | bsmc | 1.5 | 0.25 | 0.7000 | 0.0700 |')
+    assert '| 0.25 / 0.50 / 0.75 / 1.00 |' in md.splitlines()[2]
+
+
+def test_json_text_is_strict_and_turns_nan_into_null():
+    """The one JSON writer: NaN and infinities become null, numpy values plain numbers;
+    the text parses with NaN refused."""
+    import numpy as np
+
+    def refuse(name):
+        raise AssertionError(name)
+    m = dict(_m(ci=float('nan')), extra=np.float64(np.inf), arr=np.array([1.0, np.nan]))
+    doc = json.loads(json_text(m), parse_constant=refuse)
+    assert doc['chattering_index'] is None and doc['extra'] is None
+    assert doc['arr'] == [1.0, None] and doc['iae']['total'] == pytest.approx(0.7)
+    assert math.isnan(m['chattering_index'])

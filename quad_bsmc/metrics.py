@@ -1,13 +1,15 @@
 """
 Performance metrics of a run (docs/MODEL.md 4.2, 5 and 6): one implementation for the
-in-process runs, the bag analysis, the suite and the GA. from_log() takes a run's
-quad_bsmc.record.Record, the other functions arrays.
+in-process runs, the bag analysis, the suite and the GA. from_log() and extended() take a
+run's quad_bsmc.record.Record, the other functions arrays.
 
 Inputs are per-step arrays (step k at t[k], period dt):
     meas (N, 12) measured state, ref (N, 12) reference, att_ref (N, 2) raw desired roll and
     pitch [rad], u_applied (N, 4) applied U1 [N], U2..U4 [N m], rotor_speeds (N, 4) [rad/s],
     saturated (N,) flags.
 """
+
+import math
 
 import numpy as np
 
@@ -194,6 +196,98 @@ def from_log(rec, vehicle=None):
     if rec.diverged_at is not None:
         res['diverged_at'] = rec.diverged_at
     return res
+
+
+def extended(rec):
+    """
+    Return from_log(rec) plus the measures the paper suite reports besides them.
+
+    Extras: rotor-speed TV (rotor_tv), sign changes per second of each sliding variable over
+    the chattering window (about 1/dt when the channel is in sliding mode with sample-rate
+    switching), the chattering index of the commanded inputs (re-mixed rotor commands;
+    differs from the applied ones with motor lag), yaw step metrics, the largest position
+    error after BOUND_T0 [m] and when it happened [s], the largest error in the second half of
+    the run [m], the largest tilt [rad], whether the rotor commands stayed finite and inside
+    [0, omega_max], and 'bounded' (see bounded()).
+    """
+    v = rec.vehicle
+    scales = vehicle_scales(v)
+    m = from_log(rec)
+    wmax = v['vehicle.omega_max']
+    m['rotor_tv'], m['rotor_tv_each'] = rotor_tv(rec.t, rec.rotor_speeds, rec.dt, wmax)
+    if len(rec.t):
+        m['yaw_step'] = step_metrics(rec.t, rec.state[:, 8], rec.state[0, 8], rec.ref[-1, 9])
+    else:
+        m['yaw_step'] = {'rise_time': None, 'settling_time': None, 'overshoot': None}
+    ci_cmd, _, _ = chattering(rec.t, remix(rec.rotor_cmd, v), rec.dt, scales)
+    m['chattering_index_cmd'] = ci_cmd
+    win = rec.t >= CHATTER_T0
+    tw = win.sum() * rec.dt
+    s = rec.sliding
+    m['s_sign_changes'] = {
+        a: float(np.count_nonzero(np.diff(np.sign(s[win, i])) != 0) / tw) if tw > 0
+        else float('nan') for i, a in enumerate(AXES)}
+    late = rec.t >= BOUND_T0
+    err = np.linalg.norm(rec.state[:, 0:3] - rec.ref[:, 0:3], axis=1)
+    m['max_pos_error_after_t0'] = float(err[late].max()) if late.any() else float('nan')
+    m['time_of_max_pos_error'] = float(rec.t[late][np.argmax(err[late])]) if late.any() \
+        else None
+    half = rec.t >= 0.5 * rec.t[-1] if len(rec.t) else late
+    m['max_pos_error_last_half'] = float(err[half].max()) if half.any() else float('nan')
+    m['max_tilt'] = float(np.abs(rec.state[:, 6:8]).max()) if len(rec.t) else float('nan')
+    cmd = rec.rotor_cmd
+    m['rotor_cmd_ok'] = bool(np.all(np.isfinite(cmd)) and np.all(cmd >= 0.0)
+                             and np.all(cmd <= wmax))
+    m['diverged_at'] = rec.diverged_at
+    m['bounded'] = bounded(m, rec.t[-1] if len(rec.t) else 0.0)
+    return m
+
+
+def bounded(m, t_end):
+    """
+    Return True if a run stayed bounded: no divergence, finite rotor commands inside
+    [0, omega_max], and ‖p - p_d‖ <= BOUND_POS for every t >= BOUND_T0.
+
+    :param m: extended() metrics of the run
+    :param t_end: last step time of the run [s]
+    """
+    if m['diverged'] or not m['rotor_cmd_ok']:
+        return False
+    if t_end < BOUND_T0:
+        return True
+    e = m['max_pos_error_after_t0']
+    return bool(math.isfinite(e) and e <= BOUND_POS)
+
+
+def _flat_numbers(m, prefix=''):
+    out = {}
+    for k, v in m.items():
+        if isinstance(v, dict):
+            out.update(_flat_numbers(v, f'{prefix}{k}.'))
+        elif isinstance(v, (list, tuple)):
+            for i, x in enumerate(v):
+                if isinstance(x, (int, float)) and not isinstance(x, bool):
+                    out[f'{prefix}{k}[{i}]'] = float(x)
+        elif isinstance(v, (int, float)) and not isinstance(v, bool):
+            out[prefix + k] = float(v)
+    return out
+
+
+def max_rel_diff(m1, m2):
+    """Return the largest relative difference between two metrics dicts' numbers (inf if
+    one has a number the other has not; NaN equals NaN)."""
+    a, b = _flat_numbers(m1), _flat_numbers(m2)
+    worst = 0.0
+    for k in set(a) | set(b):
+        if k not in a or k not in b:
+            return math.inf
+        x, y = a[k], b[k]
+        if math.isnan(x) and math.isnan(y):
+            continue
+        if x == y:
+            continue
+        worst = max(worst, abs(x - y) / max(abs(x), abs(y)))
+    return worst
 
 
 def remix(rotor_speeds, vehicle):

@@ -1,5 +1,6 @@
 """
-Analysis figures of runs (quad_bsmc.record.Record), as PNG files (no rclpy).
+The time figures of runs (quad_bsmc.record.Record: in-process or from a bag), as PNG files
+(no rclpy); quad_analyze and the suite draw with them.
 
 One figure each for position against reference, attitude against the commanded angles, the
 inputs U1..U4, the rotor speeds and the 3D path. Several runs (a comparison) are drawn in the
@@ -11,7 +12,6 @@ import os
 
 import numpy as np
 
-from quad_bsmc import control_core as cc
 from quad_bsmc.metrics import remix
 
 FIGURES = ('position', 'attitude', 'inputs', 'rotor_speeds', 'path3d')
@@ -20,7 +20,8 @@ _AXIS = ('x', 'y', 'z')
 MAX_EVENT_LABELS = 12
 
 
-def _plt():
+def pyplot():
+    """Return matplotlib.pyplot, on a file backend (Agg unless one is already set)."""
     import matplotlib
     if matplotlib.get_backend().lower() not in ('agg', 'pdf', 'svg', 'ps', 'cairo'):
         matplotlib.use('Agg')
@@ -65,12 +66,13 @@ def _style(run_label, kind, i):
                 label=f'{run_label} {kind}' if run_label else kind)
 
 
-def _title(fig, runs, what):
-    names = ' vs '.join(label for label, _ in runs)
-    fig.suptitle(f'{what}: {names}' if names else what, fontsize=10)
+def _title(fig, runs, what, title=None):
+    names = title or ' vs '.join(label for label, _ in runs)
+    sep = ':\n' if len(what) + len(names) > 80 else ': '     # two lines fit the width
+    fig.suptitle(f'{what}{sep}{names}' if names else what, fontsize=10)
 
 
-def _finish(fig, axes, runs, ylabels, what):
+def _finish(fig, axes, runs, ylabels, what, title=None):
     """Label, grid and mark the events on stacked time axes, add the legend and title."""
     for j, ax in enumerate(axes):
         ax.set_ylabel(ylabels[j])
@@ -78,25 +80,25 @@ def _finish(fig, axes, runs, ylabels, what):
         _events(ax, runs, label=j == 0)
     axes[0].legend(fontsize=7, loc='lower right')
     axes[-1].set_xlabel('t [s]')
-    _title(fig, runs, what)
+    _title(fig, runs, what, title)
     return fig
 
 
-def figure_position(runs):
+def figure_position(runs, title=None):
     """Return the figure of x, y, z [m] against their references over time."""
-    plt = _plt()
+    plt = pyplot()
     fig, axes = plt.subplots(3, 1, figsize=(8, 7), sharex=True)
     for i, (label, run) in enumerate(runs):
         for j, ax in enumerate(axes):
             ax.plot(run.t, run.ref[:, j], **_style(label, 'reference', i))
             ax.plot(run.t, run.state[:, j], **_style(label, 'actual', i))
     return _finish(fig, axes, runs, [f'{a} [m]' for a in _AXIS],
-                   'position (ENU) against the reference')
+                   'position (ENU) against the reference', title)
 
 
-def figure_attitude(runs):
+def figure_attitude(runs, title=None):
     """Return the figure of roll, pitch, yaw [rad] against the commanded angles."""
-    plt = _plt()
+    plt = pyplot()
     fig, axes = plt.subplots(3, 1, figsize=(8, 7), sharex=True)
     names = ('roll phi', 'pitch theta', 'yaw psi')
     for i, (label, run) in enumerate(runs):
@@ -105,28 +107,45 @@ def figure_attitude(runs):
             ax.plot(run.t, desired[j], **_style(label, 'commanded', i))
             ax.plot(run.t, run.state[:, 6 + j], **_style(label, 'actual', i))
     return _finish(fig, axes, runs, [f'{n} [rad]' for n in names],
-                   'attitude (ZYX Euler) against the commanded angles')
+                   'attitude (ZYX Euler) against the commanded angles', title)
 
 
-def figure_inputs(runs):
-    """Return the figure of U1 [N], U2..U4 [N m]: applied (from rotor speeds), desired."""
-    plt = _plt()
+def _window(t, window):
+    """Return the steps of t inside window (t0, t1) [s] (all for None; the last t1 - t0
+    seconds if the run ends before t0)."""
+    if window is None:
+        return slice(None)
+    sel = (t >= window[0]) & (t < window[1])
+    if not sel.any() and len(t):
+        sel = t >= t[-1] - (window[1] - window[0])
+    return sel
+
+
+def figure_inputs(runs, title=None, window=None):
+    """
+    Return the figure of U1 [N], U2..U4 [N m]: applied (from rotor speeds), desired.
+
+    :param window: (t0, t1) [s] to draw only that span (e.g. to see the switching)
+    """
+    plt = pyplot()
     fig, axes = plt.subplots(4, 1, figsize=(8, 8), sharex=True)
     units = ('U1 [N]', 'U2 [N m]', 'U3 [N m]', 'U4 [N m]')
     for i, (label, run) in enumerate(runs):
-        applied = remix(run.rotor_speeds, run.vehicle)
-        desired = run.out[:, cc.O_U:cc.O_U + 4]
+        sel = _window(run.t, window)
+        t = run.t[sel]
+        applied = remix(run.rotor_speeds[sel], run.vehicle)
+        desired = run.u_desired[sel]
         for j, ax in enumerate(axes):
             if np.isfinite(desired[:, j]).any():
-                ax.plot(run.t, desired[:, j], **_style(label, 'desired', i))
-            ax.plot(run.t, applied[:, j], **_style(label, 'applied', i))
+                ax.plot(t, desired[:, j], **_style(label, 'desired', i))
+            ax.plot(t, applied[:, j], **_style(label, 'applied', i))
     return _finish(fig, axes, runs, units,
-                   'inputs: desired by the law, applied (re-mixed from rotor speeds)')
+                   'inputs: desired by the law, applied (re-mixed from rotor speeds)', title)
 
 
-def figure_rotor_speeds(runs):
+def figure_rotor_speeds(runs, title=None):
     """Return the figure of the four applied rotor speeds [rad/s] and their limit."""
-    plt = _plt()
+    plt = pyplot()
     fig, axes = plt.subplots(4, 1, figsize=(8, 8), sharex=True)
     for i, (label, run) in enumerate(runs):
         for j, ax in enumerate(axes):
@@ -136,12 +155,12 @@ def figure_rotor_speeds(runs):
             for ax in axes:
                 ax.axhline(wmax, color=COLORS[i % len(COLORS)], lw=0.8, ls='-.', alpha=0.6)
     return _finish(fig, axes, runs, [f'rotor {j + 1} [rad/s]' for j in range(4)],
-                   'rotor speeds (dash-dot: omega_max)')
+                   'rotor speeds (dash-dot: omega_max)', title)
 
 
-def figure_path3d(runs):
+def figure_path3d(runs, title=None):
     """Return the 3D figure of the flown path [m; world ENU] and the reference."""
-    plt = _plt()
+    plt = pyplot()
     fig = plt.figure(figsize=(7, 6))
     ax = fig.add_subplot(projection='3d')
     for i, (label, run) in enumerate(runs):
@@ -151,7 +170,7 @@ def figure_path3d(runs):
     ax.set_ylabel('y [m]')
     ax.set_zlabel('z [m]')
     ax.legend(fontsize=7)
-    _title(fig, runs, '3D path (ENU)')
+    _title(fig, runs, '3D path (ENU)', title)
     return fig
 
 
@@ -161,19 +180,22 @@ _MAKERS = {
 }
 
 
-def save_figures(runs, out_dir, dpi=110):
+def save(fig, path, dpi=110):
+    """Write a figure as PNG, close it and return the path."""
+    fig.savefig(path, dpi=dpi)
+    pyplot().close(fig)
+    return path
+
+
+def save_figures(runs, out_dir, dpi=110, prefix='', title=None):
     """
-    Write every figure of the runs as PNG into out_dir; return {name: path}.
+    Write every figure of the runs as PNG into out_dir (out_dir/PREFIX<name>.png); return
+    {name: path}.
 
     :param runs: list of (label, Record); one label may be '' for a single run
+    :param title: what the figures' titles name (default: the labels)
     """
-    plt = _plt()
     os.makedirs(out_dir, exist_ok=True)
-    paths = {}
-    for name in FIGURES:
-        fig = _MAKERS[name](runs)
-        path = os.path.join(out_dir, f'{name}.png')
-        fig.savefig(path, dpi=dpi)
-        plt.close(fig)
-        paths[name] = path
-    return paths
+    return {name: save(_MAKERS[name](runs, title=title),
+                       os.path.join(out_dir, f'{prefix}{name}.png'), dpi)
+            for name in FIGURES}

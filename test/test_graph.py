@@ -175,6 +175,7 @@ def test_graph_with_noise_delay_and_lag_equals_in_process(tmp_path):
     assert type(run) is type(log) is Record
     for name in ('t', 'ref', 'att_ref', 'rotor_speeds', 'saturated', 'rotor_cmd', 'sliding'):
         np.testing.assert_array_equal(getattr(run, name), getattr(log, name), err_msg=name)
+    assert metrics.max_rel_diff(m_bag, metrics.from_log(log)) <= 1e-6
     with Reader(bag) as reader:
         counts = {c.topic: c.msgcount for c in reader.connections}
     assert counts['/ground_truth'] == counts['/odom'] == int(round(dur / 0.001))

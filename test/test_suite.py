@@ -13,7 +13,7 @@ import numpy as np
 import pytest
 
 from quad_bsmc import closed_loop, metrics
-from quad_bsmc.apps import suite
+from quad_bsmc.suite import runner
 from quad_bsmc import control_core as cc
 from quad_bsmc.controllers import Controller, default_params
 from quad_sim import model as qm
@@ -80,29 +80,29 @@ def test_18_kg_circle_neither_diverges_nor_blows_up_the_rotor_commands():
 
 def test_12_kg_with_the_full_wind_stays_bounded():
     """Given 12 kg and wind scale 1.0 on the 50 s circle, then the run is bounded as the
-    report defines it (suite.bounded): no divergence, rotor commands finite in
+    report defines it (metrics.bounded): no divergence, rotor commands finite in
     [0, omega_max], |p - p_d| <= 0.5 m for t >= 5 s; and the tilt stays below 0.7 rad."""
     scn, log = _run('wind_m12_1.0')
     assert scn.mass == 12.0 and scn.wind_scale == 1.0 and scn.duration == 50.0
-    rec = suite.run_in_process(load_item('wind_m12_1.0'))
-    m = suite.record_metrics(rec, scn)
+    rec = runner.run_in_process(load_item('wind_m12_1.0'))
+    m = metrics.extended(rec)
     assert m['bounded'] and not m['diverged'] and m['rotor_cmd_ok']
-    assert m['max_pos_error_after_t0'] <= suite.BOUND_POS
+    assert m['max_pos_error_after_t0'] <= metrics.BOUND_POS
     assert m['max_tilt'] < 0.7
     # the same bound, computed here from the plain log
     err = np.linalg.norm(log.truth[:, :3] - log.ref[:, :3], axis=1)
-    assert err[log.t >= suite.BOUND_T0].max() == pytest.approx(m['max_pos_error_after_t0'])
+    assert err[log.t >= metrics.BOUND_T0].max() == pytest.approx(m['max_pos_error_after_t0'])
 
 
 def test_bounded_rejects_a_large_error_and_bad_commands():
     """The bound itself can fail: a run with a 0.6 m error, or with a command above
     omega_max, is not bounded."""
     m = {'diverged': False, 'rotor_cmd_ok': True, 'max_pos_error_after_t0': 0.6}
-    assert not suite.bounded(m, 50.0)
+    assert not metrics.bounded(m, 50.0)
     m['max_pos_error_after_t0'] = 0.4
-    assert suite.bounded(m, 50.0)
+    assert metrics.bounded(m, 50.0)
     m['rotor_cmd_ok'] = False
-    assert not suite.bounded(m, 50.0)
+    assert not metrics.bounded(m, 50.0)
 
 
 def load_item(label):
@@ -135,7 +135,7 @@ def test_every_experiment_of_the_issue_is_a_named_scenario():
     assert scns['compare_smc_m12'].law == 'smc' and scns['compare_smc_m12'].mass == 12.0
     assert scns['lag_bsmc'].tau_m > 0.0 and scns['lag_bsmc'].odom_delay == 0.0
     assert scns['noise_smc'].odom_noise['pos_std'] > 0.0 and scns['noise_smc'].tau_m == 0.0
-    assert scns['delay_bsc'].odom_delay > 0.0 and not suite.has_sensor_model(scns['lag_bsc'])
+    assert scns['delay_bsc'].odom_delay > 0.0 and not runner.has_sensor_model(scns['lag_bsc'])
     a = scns['all_bsmc']
     assert a.tau_m > 0.0 and a.odom_delay > 0.0 and a.odom_noise['att_std'] > 0.0
 
@@ -164,7 +164,7 @@ def test_paper_suite_holds_every_scenario_once_with_valid_overrides():
     assert len(labels) == len(set(labels))
     assert set(EXPECTED) <= {i.scenario.name for i in items}
     for it in items:
-        suite.controller_params(it)
+        runner.controller_params(it)
     nominal = [i for i in items if i.params]
     assert nominal and all(i.params == {'ctrl_mass': False} for i in nominal)
 
@@ -172,8 +172,8 @@ def test_paper_suite_holds_every_scenario_once_with_valid_overrides():
 def test_suite_only_rejects_an_unknown_name():
     """--only with a name that is no run, scenario or group is a ConfigError."""
     with pytest.raises(ConfigError, match='--only'):
-        suite.select(load_suite('paper'), ['nope'])
-    assert [i.label for i in suite.select(load_suite('paper'), ['mass'])] == [
+        runner.select(load_suite('paper'), ['nope'])
+    assert [i.label for i in runner.select(load_suite('paper'), ['mass'])] == [
         f'circle_m{m}' for m in ('0.5', '1.5', '6', '10', '12', '15', '18')]
 
 
@@ -213,7 +213,7 @@ def test_noise_and_delay_off_give_exactly_the_plain_loop(name):
     """Given noise and delay off, the in-process loop (through quad_sim.sensors) equals,
     bit for bit, the ideal loop written out step by step; truth equals meas."""
     scn = get_scenario(name).with_(duration=0.4)
-    assert not suite.has_sensor_model(scn)
+    assert not runner.has_sensor_model(scn)
     log = closed_loop.run(scn, VEH, PLANT, default_params())
     meas, w = _plain_loop(scn, 400)
     assert np.array_equal(log.meas, meas)
@@ -346,22 +346,25 @@ def test_suite_graph_and_in_process_agree_on_one_short_run(tmp_path):
         assert 'compare_smc' in (d / 'README.md').read_text()
         out[mode] = doc['runs'][0]['metrics']
     assert out['graph']['duration_s'] == pytest.approx(1.5)
-    assert suite.max_rel_diff(out['graph'], out['in-process']) <= 1e-6
+    assert metrics.max_rel_diff(out['graph'], out['in-process']) <= 1e-6
     assert out['graph']['iae']['total'] == pytest.approx(out['in-process']['iae']['total'],
                                                         rel=1e-6)
 
 
-def test_suite_json_is_strict(tmp_path):
+def test_suite_json_is_strict_and_the_figures_are_the_plots_set(tmp_path):
     """Given --suite paper --only compare_smc,helix --duration 1.5 --in-process --json, the
     printed results.json is strict JSON (the chattering index of a run shorter than its 5 s
-    window is null, not NaN); step metrics follow metrics.step_axes (circle z, helix none)."""
+    window is null, not NaN); step metrics follow metrics.step_axes (circle z, helix none);
+    each run has the figures of quad_bsmc.plots, linked from the report."""
+    from quad_bsmc import plots
+
     def refuse(name):
         raise AssertionError(f'{name} is not JSON')
     d = tmp_path / 'out'
     res = subprocess.run([sys.executable, '-m', 'quad_bsmc.apps.bringup', '--suite', 'paper',
                           '--only', 'compare_smc,helix', '--duration', '1.5', '--in-process',
-                          '--out', str(d), '--json', '--no-figures'], capture_output=True,
-                         text=True, timeout=300, env=dict(os.environ))
+                          '--out', str(d), '--json'], capture_output=True, text=True,
+                         timeout=300, env=dict(os.environ))
     assert res.returncode == 0, res.stderr[-2000:]
     doc = json.loads(res.stdout[res.stdout.index('{'):], parse_constant=refuse)
     assert json.loads((d / 'results.json').read_text(), parse_constant=refuse) == doc
@@ -370,6 +373,13 @@ def test_suite_json_is_strict(tmp_path):
     assert runs['compare_smc']['chattering_index'] is None
     assert runs['compare_smc']['duration_s'] == pytest.approx(1.5)
     assert set(runs['compare_smc']['step']) == {'z'} and 'step' not in runs['helix']
+    pngs = {p.name for p in (d / 'figures').glob('*.png')}
+    readme = (d / 'README.md').read_text()
+    for label in runs:
+        for name in plots.FIGURES:
+            assert f'{label}_{name}.png' in pngs
+            assert f'[{name}](figures/{label}_{name}.png)' in readme
+    assert {'compare_inputs.png', 'compare_paths.png'} <= pngs
 
 
 def test_in_process_without_suite_is_bad_usage():

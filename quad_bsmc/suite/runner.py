@@ -1,0 +1,166 @@
+"""
+Fly the runs of a suite (config/scenarios.yaml, suite:) and measure them.
+
+Each run flies in-process on the cores (quad_bsmc.closed_loop, ~0.1 s per 50 s run) or through
+the four-process ROS graph (quad_sim.graph, one bag per run, read back by
+quad_bsmc.analysis.load_run). Both give a quad_bsmc.record.Record and the metrics are
+quad_bsmc.metrics.extended() of it for both, so the two modes agree to rounding (checked on
+every run in graph mode: the same run is also flown in-process).
+"""
+
+import os
+import re
+import time
+from dataclasses import dataclass, field
+
+from quad_bsmc import metrics
+from quad_bsmc.record import Record
+from quad_sim.cli import EXIT_DIVERGED, EXIT_OK
+from quad_sim.config import ConfigError, defaults, PLANT_SPECS, validate, VEHICLE_SPECS
+
+AGREE_REL = 1e-6      # [-] graph vs in-process agreement required on every metric
+
+
+@dataclass
+class RunResult:
+    """Outcome of one suite run: metrics, the mode it flew in, and notes."""
+
+    label: str
+    group: str
+    scenario: object
+    params: dict
+    mode: str
+    metrics: dict
+    wall_s: float
+    record: Record = None
+    notes: list = field(default_factory=list)
+    agreement: float = None   # graph mode: max relative difference to the in-process run
+
+
+def by_label(results):
+    """Return {label: RunResult}."""
+    return {r.label: r for r in results}
+
+
+def safe_name(label):
+    """Return a file-name-safe version of a run label."""
+    return re.sub(r'[^A-Za-z0-9_.-]+', '_', label)
+
+
+def _vehicle_and_plant():
+    veh = defaults(VEHICLE_SPECS, ('vehicle.yaml',), ('plant_sim',))
+    plant = defaults(PLANT_SPECS, ('vehicle.yaml',), ('plant_sim',))
+    return veh, plant
+
+
+def controller_params(item):
+    """
+    Return the controller parameters of a run: config defaults plus the item's overrides.
+
+    :raises ConfigError: an override that is not a valid controller parameter
+    """
+    from quad_bsmc.controllers import CONTROLLER_SPECS, default_params
+    cp = default_params()
+    if item.params:
+        cp.update(validate(CONTROLLER_SPECS, item.params, f'suite item {item.label}',
+                           require_all=False))
+    return cp
+
+
+def has_sensor_model(scn):
+    """Return True if the scenario has odometry noise or delay."""
+    noise = scn.odom_noise or {}
+    return scn.odom_delay > 0.0 or any(noise.get(k, 0.0) > 0.0 for k in
+                                       ('pos_std', 'att_std', 'vel_std', 'rate_std'))
+
+
+def select(items, only):
+    """Keep the items whose label, scenario name or group is in only (None: all)."""
+    if not only:
+        return items
+    want = set(only)
+    kept = [i for i in items if i.label in want or i.scenario.name in want or i.group in want]
+    known = {i.label for i in items} | {i.scenario.name for i in items} | {
+        i.group for i in items}
+    missing = sorted(want - known)
+    if missing:
+        raise ConfigError(f'--only: {missing[0]!r} is no run, scenario or group of the suite')
+    return kept
+
+
+def run_in_process(item, duration=None):
+    """
+    Fly one suite item on the cores; return its Record.
+
+    :param duration: override of the scenario's duration [s]
+    """
+    from quad_bsmc import closed_loop
+    veh, plant = _vehicle_and_plant()
+    scn = item.scenario.with_(duration=duration)
+    return closed_loop.run(scn, veh, plant, controller_params(item))
+
+
+def run_graph(item, bag_root, duration=None, domain_id=None, timeout=5.0):
+    """
+    Fly one suite item through the four-process graph (quad_sim.graph); return the Record
+    read back from its bag, bag_root/<label>.
+
+    :raises RuntimeError: the graph failed (not: the vehicle diverged)
+    """
+    from quad_bsmc.analysis import load_run
+    from quad_bsmc.run_setup import node_params, run_of
+    from quad_sim import graph
+    name = safe_name(item.label)
+    os.makedirs(bag_root, exist_ok=True)
+    scn = item.scenario.with_(duration=duration)
+    params = node_params(scn, item.params, f'suite item {item.label}',
+                         command_timeout=timeout)
+    bag_path = os.path.abspath(os.path.join(bag_root, name))
+    code, message, _ = graph.run_graph(run_of(scn, params), params, bag_path, domain_id,
+                                       quiet=True)
+    if code not in (EXIT_OK, EXIT_DIVERGED) or not os.path.isdir(bag_path):
+        raise RuntimeError(f'{item.label}: graph run failed (exit {code}): {message}')
+    return load_run(bag_path)
+
+
+def run_items(items, mode='in-process', duration=None, bag_root=None, domain_id=None,
+              progress=None, on_result=None, keep=()):
+    """
+    Fly and measure suite items one after the other; return their RunResults.
+
+    :param mode: 'in-process' or 'graph' (each graph run is also flown in-process, and a
+        relative difference above AGREE_REL on any metric is a note of the run)
+    :param duration: override of every run's duration [s] (None: the scenarios')
+    :param bag_root: graph mode: where the bags go
+    :param progress: callable(line) after each run
+    :param on_result: callable(RunResult) while the run's record is still attached
+    :param keep: labels whose RunResult keeps its record (the others drop it: 50 s runs are
+        ~10 MB each)
+    """
+    say = progress or (lambda s: None)
+    results = []
+    for i, it in enumerate(items):
+        scn = it.scenario.with_(duration=duration)
+        notes = []
+        t0 = time.monotonic()
+        if mode == 'graph':
+            rec = run_graph(it, bag_root, duration=duration, domain_id=domain_id)
+        else:
+            rec = run_in_process(it, duration=duration)
+        wall = time.monotonic() - t0
+        m = metrics.extended(rec)
+        res = RunResult(it.label, it.group, scn, it.params, mode, m, wall, rec, notes)
+        if mode == 'graph':
+            ref = metrics.extended(run_in_process(it, duration=duration))
+            res.agreement = metrics.max_rel_diff(m, ref)
+            if res.agreement > AGREE_REL:
+                notes.append(f'graph and in-process differ by {res.agreement:.3g} (relative)')
+        if on_result is not None:
+            on_result(res)
+        if it.label not in keep:
+            res.record = None
+        results.append(res)
+        say(f'[{i + 1}/{len(items)}] {it.label}: {mode}, total IAE '
+            f'{m["iae"]["total"]:.4f}, CI {m["chattering_index"]:.3g}, '
+            f'{wall:.1f} s wall')
+    return results

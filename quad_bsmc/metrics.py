@@ -1,6 +1,7 @@
 """
-Performance metrics of a run (docs/MODEL.md 4.2 and 6): one implementation for the in-process
-runs, the bag analysis, the suite and the GA.
+Performance metrics of a run (docs/MODEL.md 4.2, 5 and 6): one implementation for the
+in-process runs, the bag analysis, the suite and the GA. from_log() and extended() take a
+run's quad_bsmc.record.Record, the other functions arrays.
 
 Inputs are per-step arrays (step k at t[k], period dt):
     meas (N, 12) measured state, ref (N, 12) reference, att_ref (N, 2) raw desired roll and
@@ -8,11 +9,15 @@ Inputs are per-step arrays (step k at t[k], period dt):
     saturated (N,) flags.
 """
 
+import math
+
 import numpy as np
 
 AXES = ('x', 'y', 'z', 'phi', 'theta', 'psi')
 CHATTER_T0 = 5.0      # [s] window start of the chattering index, docs/MODEL.md 6
 HFR_CUTOFF = 5.0      # [Hz] docs/MODEL.md 6
+BOUND_T0 = 5.0        # [s] 'bounded' is judged after take-off (docs/MODEL.md 6 window start)
+BOUND_POS = 0.5       # [m] 'bounded': ‖p - p_d‖ stays below this for t >= BOUND_T0
 
 
 def tracking_errors(meas, ref, att_ref):
@@ -157,24 +162,132 @@ def compute_on_vehicle(vehicle, t, state, ref, att_ref, rotor_speeds, saturated,
                    step_axes=step_axes)
 
 
-def from_log(log, vehicle, step_axes=()):
+def step_axes(ref):
     """
-    Return the metrics of an in-process closed_loop.Log.
+    Return the axes (0 x, 1 y, 2 z) whose step metrics mean something: those whose position
+    reference is constant over the run, i.e. a step at t = 0 (docs/MODEL.md 5: the constant
+    parts of the references are steps at t = 0). A moving reference (the circle's x and y, the
+    helix's altitude ramp) has no rise time or overshoot. For the four trajectories of
+    docs/MODEL.md 5.1-5.4: set-point x, y, z; circle and figure-of-eight z; helix none.
 
-    Tracking errors are taken on the true state (log.truth) when the log has it: with
-    odometry noise or delay, what the controller measured (log.meas) is not where the
-    vehicle was. Without them the two are the same array values.
-
-    :param vehicle: dict of 'vehicle.*' parameters (mass is the run's mass)
+    :param ref: reference (N, 12) of the run
     """
-    from quad_bsmc import control_core as cc
-    state = getattr(log, 'truth', None)
-    if state is None:
-        state = log.meas
-    return compute_on_vehicle(vehicle, log.t, state, log.ref,
-                              log.out[:, [cc.O_PHID, cc.O_THETAD]], log.rotor_speeds,
-                              log.out[:, cc.O_SAT], log.dt, log.diverged_at is not None,
-                              step_axes)
+    ref = np.asarray(ref)
+    if len(ref) < 2:
+        return ()
+    return tuple(i for i in range(3) if float(np.ptp(ref[:, i])) < 1e-9)
+
+
+def from_log(rec, vehicle=None):
+    """
+    Return the metrics of a run's quad_bsmc.record.Record (in-process or from a bag):
+    compute_on_vehicle() on the true state (rec.state), step metrics on step_axes(rec.ref),
+    and 'diverged_at' [s] when the time of divergence is known.
+
+    With odometry noise or delay, what the controller measured (rec.meas) is not where the
+    vehicle was: the errors are taken on rec.truth when the record has it.
+
+    :param vehicle: dict of 'vehicle.*' parameters (mass is the run's mass); default
+        rec.vehicle
+    """
+    res = compute_on_vehicle(rec.vehicle if vehicle is None else vehicle, rec.t, rec.state,
+                             rec.ref, rec.att_ref, rec.rotor_speeds, rec.saturated, rec.dt,
+                             rec.diverged, step_axes(rec.ref))
+    if rec.diverged_at is not None:
+        res['diverged_at'] = rec.diverged_at
+    return res
+
+
+def extended(rec):
+    """
+    Return from_log(rec) plus the measures the paper suite reports besides them.
+
+    Extras: rotor-speed TV (rotor_tv), sign changes per second of each sliding variable over
+    the chattering window (about 1/dt when the channel is in sliding mode with sample-rate
+    switching), the chattering index of the commanded inputs (re-mixed rotor commands;
+    differs from the applied ones with motor lag), yaw step metrics, the largest position
+    error after BOUND_T0 [m] and when it happened [s], the largest error in the second half of
+    the run [m], the largest tilt [rad], whether the rotor commands stayed finite and inside
+    [0, omega_max], and 'bounded' (see bounded()).
+    """
+    v = rec.vehicle
+    scales = vehicle_scales(v)
+    m = from_log(rec)
+    wmax = v['vehicle.omega_max']
+    m['rotor_tv'], m['rotor_tv_each'] = rotor_tv(rec.t, rec.rotor_speeds, rec.dt, wmax)
+    if len(rec.t):
+        m['yaw_step'] = step_metrics(rec.t, rec.state[:, 8], rec.state[0, 8], rec.ref[-1, 9])
+    else:
+        m['yaw_step'] = {'rise_time': None, 'settling_time': None, 'overshoot': None}
+    ci_cmd, _, _ = chattering(rec.t, remix(rec.rotor_cmd, v), rec.dt, scales)
+    m['chattering_index_cmd'] = ci_cmd
+    win = rec.t >= CHATTER_T0
+    tw = win.sum() * rec.dt
+    s = rec.sliding
+    m['s_sign_changes'] = {
+        a: float(np.count_nonzero(np.diff(np.sign(s[win, i])) != 0) / tw) if tw > 0
+        else float('nan') for i, a in enumerate(AXES)}
+    late = rec.t >= BOUND_T0
+    err = np.linalg.norm(rec.state[:, 0:3] - rec.ref[:, 0:3], axis=1)
+    m['max_pos_error_after_t0'] = float(err[late].max()) if late.any() else float('nan')
+    m['time_of_max_pos_error'] = float(rec.t[late][np.argmax(err[late])]) if late.any() \
+        else None
+    half = rec.t >= 0.5 * rec.t[-1] if len(rec.t) else late
+    m['max_pos_error_last_half'] = float(err[half].max()) if half.any() else float('nan')
+    m['max_tilt'] = float(np.abs(rec.state[:, 6:8]).max()) if len(rec.t) else float('nan')
+    cmd = rec.rotor_cmd
+    m['rotor_cmd_ok'] = bool(np.all(np.isfinite(cmd)) and np.all(cmd >= 0.0)
+                             and np.all(cmd <= wmax))
+    m['diverged_at'] = rec.diverged_at
+    m['bounded'] = bounded(m, rec.t[-1] if len(rec.t) else 0.0)
+    return m
+
+
+def bounded(m, t_end):
+    """
+    Return True if a run stayed bounded: no divergence, finite rotor commands inside
+    [0, omega_max], and ‖p - p_d‖ <= BOUND_POS for every t >= BOUND_T0.
+
+    :param m: extended() metrics of the run
+    :param t_end: last step time of the run [s]
+    """
+    if m['diverged'] or not m['rotor_cmd_ok']:
+        return False
+    if t_end < BOUND_T0:
+        return True
+    e = m['max_pos_error_after_t0']
+    return bool(math.isfinite(e) and e <= BOUND_POS)
+
+
+def _flat_numbers(m, prefix=''):
+    out = {}
+    for k, v in m.items():
+        if isinstance(v, dict):
+            out.update(_flat_numbers(v, f'{prefix}{k}.'))
+        elif isinstance(v, (list, tuple)):
+            for i, x in enumerate(v):
+                if isinstance(x, (int, float)) and not isinstance(x, bool):
+                    out[f'{prefix}{k}[{i}]'] = float(x)
+        elif isinstance(v, (int, float)) and not isinstance(v, bool):
+            out[prefix + k] = float(v)
+    return out
+
+
+def max_rel_diff(m1, m2):
+    """Return the largest relative difference between two metrics dicts' numbers (inf if
+    one has a number the other has not; NaN equals NaN)."""
+    a, b = _flat_numbers(m1), _flat_numbers(m2)
+    worst = 0.0
+    for k in set(a) | set(b):
+        if k not in a or k not in b:
+            return math.inf
+        x, y = a[k], b[k]
+        if math.isnan(x) and math.isnan(y):
+            continue
+        if x == y:
+            continue
+        worst = max(worst, abs(x - y) / max(abs(x), abs(y)))
+    return worst
 
 
 def remix(rotor_speeds, vehicle):

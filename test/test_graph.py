@@ -5,6 +5,7 @@ import os
 import subprocess
 import sys
 
+import numpy as np
 import pytest
 import yaml
 
@@ -12,6 +13,7 @@ import domains
 
 from quad_bsmc import closed_loop, metrics
 from quad_bsmc.controllers import default_params
+from quad_bsmc.record import Record
 from quad_sim.config import defaults, PLANT_SPECS, VEHICLE_SPECS
 from quad_sim.scenarios import get_scenario
 
@@ -29,7 +31,10 @@ def _bringup(tmp_path, *extra, name='run'):
 
 
 def _json_of(stdout):
-    return json.loads(stdout[stdout.index('{'):])
+    """Return the JSON object printed after the bag line, parsed strictly (no NaN)."""
+    def no_constants(name):
+        raise AssertionError(f'{name} is not JSON')
+    return json.loads(stdout[stdout.index('{'):], parse_constant=no_constants)
 
 
 def _our_processes(marker):
@@ -70,6 +75,9 @@ def test_graph_metrics_equal_in_process_run(graph_run):
     assert m_graph['max_rotor_speed'] == pytest.approx(m_core['max_rotor_speed'], rel=1e-9)
     assert m_graph['duration_s'] == pytest.approx(DURATION)
     assert m_graph['diverged'] is False
+    # a run under the 5 s chattering window has no chattering index: null, not NaN
+    assert DURATION < metrics.CHATTER_T0 and m_graph['chattering_index'] is None
+    assert np.isnan(m_core['chattering_index'])
 
 
 def test_graph_bag_counts_and_types(graph_run):
@@ -163,6 +171,11 @@ def test_graph_with_noise_delay_and_lag_equals_in_process(tmp_path):
     m_bag = bag_metrics(str(bag))
     for axis, val in m_core['iae'].items():
         assert m_bag['iae'][axis] == pytest.approx(val, rel=1e-6, abs=0.0), axis
+    # one record type from both: the same per-step arrays under the same names
+    assert type(run) is type(log) is Record
+    for name in ('t', 'ref', 'att_ref', 'rotor_speeds', 'saturated', 'rotor_cmd', 'sliding'):
+        np.testing.assert_array_equal(getattr(run, name), getattr(log, name), err_msg=name)
+    assert metrics.max_rel_diff(m_bag, metrics.from_log(log)) <= 1e-6
     with Reader(bag) as reader:
         counts = {c.topic: c.msgcount for c in reader.connections}
     assert counts['/ground_truth'] == counts['/odom'] == int(round(dur / 0.001))

@@ -26,6 +26,7 @@ from numba import njit, prange
 
 from quad_bsmc import control_core as cc
 from quad_bsmc.controllers import Controller
+from quad_bsmc.laws import GAIN_SHAPE
 from quad_sim import model as qm
 from quad_sim.disturbances import N_WIND, wind_eval
 from quad_sim.frames import N_ODOM, odom_to_state, state_to_odom, step_time, yaw_roundtrip
@@ -104,7 +105,7 @@ def simulate(p, c, g, kind, tp, wp, dt, dt_ns, substeps, n_steps, s0, div_angle,
 
     :param p: packed vehicle constants (N_P,)
     :param c: packed controller constants (N_C,)
-    :param g: gain array (6, 4) of control_core
+    :param g: gain array (laws.GAIN_SHAPE) of control_core
     :param kind: trajectory kind (TRAJ_*)
     :param tp: trajectory shape parameters (N_TP,)
     :param wp: packed wind parameters (N_WIND,)
@@ -261,7 +262,8 @@ def evaluate_batch(g, p, c, kind, tp, wp, n_steps, dt, substeps=1, div_angle=1.5
 
     Every per-vehicle input is either one row (shared by all vehicles) or N rows.
 
-    :param g: gain arrays (N, 6, 4) (control_core layout; a single (6, 4) means N = 1)
+    :param g: gain arrays (N,) + laws.GAIN_SHAPE (control_core layout; a single
+        GAIN_SHAPE array means N = 1)
     :param p: packed vehicle constants (N_P,) or (N, N_P), e.g. per-vehicle mass
     :param c: packed controller constants (N_C,) or (N, N_C); the law is c[C_LAW]
     :param kind: trajectory kind id, scalar or (N,)
@@ -280,8 +282,9 @@ def evaluate_batch(g, p, c, kind, tp, wp, n_steps, dt, substeps=1, div_angle=1.5
     g = np.asarray(g, dtype=float)
     if g.ndim == 2:
         g = g[None]
-    if g.ndim != 3 or g.shape[1:] != (6, 4):
-        raise ValueError(f'gains: expected shape (N, 6, 4), got {g.shape}')
+    if g.ndim != 3 or g.shape[1:] != GAIN_SHAPE:
+        raise ValueError(f'gains: expected shape (N, {GAIN_SHAPE[0]}, {GAIN_SHAPE[1]}), got '
+                         f'{g.shape}')
     n = g.shape[0]
     g = np.ascontiguousarray(g)
     tp = np.asarray(tp, dtype=float)
@@ -319,7 +322,7 @@ def evaluate_setups(g, setups, threads=None):
     """
     Evaluate gain arrays on run setups: one setup for all, or one setup per vehicle.
 
-    :param g: gain arrays (N, 6, 4)
+    :param g: gain arrays (N,) + laws.GAIN_SHAPE
     :param setups: a RunSetup or a sequence of N RunSetups (dt, substeps and the divergence
         limits must agree)
     :return: BatchResult
@@ -348,7 +351,7 @@ def simulate_one(g, su):
     """
     Run one vehicle serially on this thread (the single-vehicle core loop) and return res.
 
-    :param g: gain array (6, 4)
+    :param g: gain array (laws.GAIN_SHAPE)
     :param su: RunSetup
     :return: result row (N_RES,), see R_*
     """

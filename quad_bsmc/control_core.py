@@ -1,13 +1,14 @@
 """
-Numba kernel of the three control laws: BSMC (docs/MODEL.md 2), SMC and BSC (docs/MODEL.md 3).
+Numba kernel of the control laws of quad_bsmc.laws: BSMC (docs/MODEL.md 2), SMC and BSC
+(docs/MODEL.md 3), and any law registered there.
 
 One step follows docs/MODEL.md 2.8: z -> U1 (and U1_bar), x/y -> Ux, Uy, desired roll/pitch with
 clamps, third-order command filter, attitude -> U2..U4, allocation -> rotor speeds.
 
 Data passed as arrays (index constants below) so that a batch of vehicles runs the same code:
     c   controller constants (N_C,), built by quad_bsmc.controllers.pack_config()
-    g   gains (6, 4): rows x, y, z, phi, theta, psi;
-        columns BSMC (c1, lam, k1, k2); SMC (0, lam, k1, 0); BSC (c1, c2, 0, 0)
+    g   gains laws.GAIN_SHAPE: rows x, y, z, phi, theta, psi; each law fills the columns of
+        its gain table (quad_bsmc.laws.<law>.GAINS), the others are zero
     mem controller memory (N_MEM,): filter states and last rotor command
     meas measured state (12,): position [m; ENU], velocity [m/s; ENU], ZYX Euler angles [rad],
         body rates [rad/s; FLU]
@@ -21,12 +22,9 @@ see quad_sim.model.
 import numpy as np
 from numba import njit
 
+from quad_bsmc.laws import channel_law
 from quad_bsmc.mixer import allocate_scalar
 from quad_sim.rotors import mix_scalar
-
-LAW_BSMC, LAW_SMC, LAW_BSC = 0, 1, 2
-LAWS = {'bsmc': LAW_BSMC, 'smc': LAW_SMC, 'bsc': LAW_BSC}
-CHANNELS = ('x', 'y', 'z', 'phi', 'theta', 'psi')
 
 (C_LAW, C_MHAT, C_G, C_L, C_K, C_B, C_JR, C_IXX, C_IYY, C_IZZ, C_AX, C_AY, C_AZ, C_WMAX,
  C_DT, C_TILT, C_COSMIN, C_U1MINF, C_EPS, C_WF, C_REFDER, C_XYTHR, C_DRAG, C_CROSS,
@@ -58,56 +56,6 @@ OUT_LABELS = ('u1', 'u2', 'u3', 'u4', 'w1_cmd', 'w2_cmd', 'w3_cmd', 'w4_cmd', 'p
               'theta_d', 'phi_f', 'theta_f', 's_x', 's_y', 's_z', 's_phi', 's_theta', 's_psi',
               'saturated', 'ux', 'uy', 'u1_bar', 'u1_alloc', 'u2_alloc', 'u3_alloc',
               'u4_alloc')
-
-
-@njit(cache=True, error_model='numpy', inline='always')
-def switch(s, eps):
-    """Return sgn(s) (sgn(0) = 0), or sat(s / eps) when eps > 0."""
-    if eps > 0.0:
-        v = s / eps
-        if v > 1.0:
-            return 1.0
-        if v < -1.0:
-            return -1.0
-        return v
-    if s > 0.0:
-        return 1.0
-    if s < 0.0:
-        return -1.0
-    return 0.0
-
-
-@njit(cache=True, error_model='numpy', inline='always')
-def channel_law_scalar(law, g0, g1, g2, g3, e1, e1d, chi_dd, eps, cross):
-    """
-    Return (nu, s, k1 * switch) for one channel with the gain row given as four scalars.
-
-    Same arithmetic as channel_law() (which calls this); see there.
-    """
-    if law == LAW_BSC:
-        e2 = e1d + g0 * e1
-        return chi_dd + g0 * e1d + e1 + g1 * e2, e2, 0.0
-    slope = g0 + g1
-    s = e1d + slope * e1
-    sw = g2 * switch(s, eps)
-    nu = chi_dd + slope * e1d + sw + g3 * s
-    if cross:
-        nu += e1
-    return nu, s, sw
-
-
-@njit(cache=True, error_model='numpy', inline='always')
-def channel_law(law, g, e1, e1d, chi_dd, eps, cross):
-    """
-    Return (nu, s, k1 * switch) for one channel: nu is the commanded second derivative.
-
-    BSMC/SMC: s = e1d + (c1 + lam) e1, nu = chi_dd + (c1 + lam) e1d + k1 sgn(s) + k2 s.
-    BSC: e2 = e1d + c1 e1, nu = chi_dd + c1 e1d + e1 + c2 e2 (s reported as e2).
-
-    :param g: the channel's gain row (4,)
-    :param cross: add +e1 to nu (docs/MODEL.md 2.6, BSMC/SMC only)
-    """
-    return channel_law_scalar(law, g[0], g[1], g[2], g[3], e1, e1d, chi_dd, eps, cross)
 
 
 @njit(cache=True, error_model='numpy', inline='always')
@@ -180,9 +128,8 @@ def control_step(c, g, mem, meas, ref, out):
     drag = c[C_DRAG] > 0.5
 
     # z -> U1 (docs/MODEL.md 2.2)
-    nu_z, s_z, sw_z = channel_law_scalar(law, g[2, 0], g[2, 1], g[2, 2], g[2, 3],
-                                         ref[2] - meas[2], ref[5] - meas[5], ref[8], eps,
-                                         cross)
+    nu_z, s_z, sw_z = channel_law(law, g, 2, ref[2] - meas[2], ref[5] - meas[5], ref[8],
+                                  eps, cross)
     acc_z = nu_z + grav
     if drag:
         acc_z += c[C_AZ] / mhat * meas[5]
@@ -195,10 +142,10 @@ def control_step(c, g, mem, meas, ref, out):
     u1bar = min(max(u1bar, c[C_U1MINF] * mhat * grav), tmax)
 
     # x, y -> Ux, Uy (docs/MODEL.md 2.4)
-    nu_x, s_x, _ = channel_law_scalar(law, g[0, 0], g[0, 1], g[0, 2], g[0, 3],
-                                      ref[0] - meas[0], ref[3] - meas[3], ref[6], eps, cross)
-    nu_y, s_y, _ = channel_law_scalar(law, g[1, 0], g[1, 1], g[1, 2], g[1, 3],
-                                      ref[1] - meas[1], ref[4] - meas[4], ref[7], eps, cross)
+    nu_x, s_x, _ = channel_law(law, g, 0, ref[0] - meas[0], ref[3] - meas[3], ref[6], eps,
+                               cross)
+    nu_y, s_y, _ = channel_law(law, g, 1, ref[1] - meas[1], ref[4] - meas[4], ref[7], eps,
+                               cross)
     if drag:
         nu_x += c[C_AX] / mhat * meas[3]
         nu_y += c[C_AY] / mhat * meas[4]
@@ -228,15 +175,12 @@ def control_step(c, g, mem, meas, ref, out):
     # attitude -> U2, U3, U4 (docs/MODEL.md 2.3)
     ixx, iyy, izz, jr = c[C_IXX], c[C_IYY], c[C_IZZ], c[C_JR]
     omega_r = mem[M_WPREV] - mem[M_WPREV + 1] + mem[M_WPREV + 2] - mem[M_WPREV + 3]
-    nu_phi, s_phi, _ = channel_law_scalar(law, g[3, 0], g[3, 1], g[3, 2], g[3, 3],
-                                          mem[M_FPHI] - phi, mem[M_FPHI + 1] - dphi,
-                                          mem[M_FPHI + 2], eps, cross)
-    nu_th, s_th, _ = channel_law_scalar(law, g[4, 0], g[4, 1], g[4, 2], g[4, 3],
-                                        mem[M_FTHETA] - theta, mem[M_FTHETA + 1] - dtheta,
-                                        mem[M_FTHETA + 2], eps, cross)
-    nu_psi, s_psi, _ = channel_law_scalar(law, g[5, 0], g[5, 1], g[5, 2], g[5, 3],
-                                          wrap_angle(psid - psi), ref[10] - dpsi, ref[11],
-                                          eps, cross)
+    nu_phi, s_phi, _ = channel_law(law, g, 3, mem[M_FPHI] - phi, mem[M_FPHI + 1] - dphi,
+                                   mem[M_FPHI + 2], eps, cross)
+    nu_th, s_th, _ = channel_law(law, g, 4, mem[M_FTHETA] - theta, mem[M_FTHETA + 1] - dtheta,
+                                 mem[M_FTHETA + 2], eps, cross)
+    nu_psi, s_psi, _ = channel_law(law, g, 5, wrap_angle(psid - psi), ref[10] - dpsi, ref[11],
+                                   eps, cross)
     u2 = ixx * (nu_phi - (iyy - izz) / ixx * dtheta * dpsi + jr / ixx * dtheta * omega_r)
     u3 = iyy * (nu_th - (izz - ixx) / iyy * dphi * dpsi - jr / iyy * dphi * omega_r)
     u4 = izz * (nu_psi - (ixx - iyy) / izz * dphi * dtheta)

@@ -1,5 +1,5 @@
 """
-One controller interface for BSMC, SMC and BSC (no rclpy).
+One controller interface for every control law of quad_bsmc.laws (no rclpy).
 
     ctrl = Controller(params, dt)              # flat dict of ROS parameter values, period [s]
     out = ctrl.update(t, meas, ref)            # -> ControlOutput (rotor speeds [rad/s], ...)
@@ -14,45 +14,27 @@ from dataclasses import dataclass
 import numpy as np
 
 from quad_bsmc import control_core as cc
+from quad_bsmc.laws import GAIN_SHAPE, LAWS
+from quad_bsmc.laws.base import CHANNELS
 from quad_bsmc.mixer import ALLOC_MODES
 from quad_sim.config import (ConfigError, defaults, ParamSpec, validate, VEHICLE_SPECS)
 
-GAIN_NAMES = {
-    'bsmc': ('c1', 'lam', 'k1', 'k2'),
-    'smc': ('lam', 'k1'),
-    'bsc': ('c1', 'c2'),
-}
-# column of each gain in the (6, 4) gain array of control_core
-GAIN_COLUMNS = {
-    'bsmc': (0, 1, 2, 3),
-    'smc': (1, 2),
-    'bsc': (0, 1),
-}
-GAIN_UNITS = {'c1': '1/s', 'lam': '1/s', 'k2': '1/s', 'c2': '1/s'}
-GAIN_MAX = 1000.0
-BSMC_VECTOR_ORDER = tuple(f'{g}_{ch}' for ch in cc.CHANNELS for g in GAIN_NAMES['bsmc'])
-
-
-def _gain_unit(name, channel):
-    if name == 'k1':
-        return 'm/s^2' if channel in ('x', 'y', 'z') else 'rad/s^2'
-    return GAIN_UNITS[name]
+# views of the law registry (quad_bsmc.laws): gain names and their gain array columns
+GAIN_NAMES = {name: law.gain_names for name, law in LAWS.items()}
+GAIN_COLUMNS = {name: law.columns for name, law in LAWS.items()}
+BSMC_VECTOR_ORDER = tuple(n for _, _, n in LAWS['bsmc'].gene_layout())
 
 
 def gain_specs():
     """Return the ParamSpecs of every gain of every law."""
-    specs = []
-    for law, names in GAIN_NAMES.items():
-        for ch in cc.CHANNELS:
-            for n in names:
-                specs.append(ParamSpec(f'{law}.{ch}.{n}', 'float',
-                                       f'{law.upper()} gain {n} of the {ch} channel',
-                                       _gain_unit(n, ch), 0.0, GAIN_MAX))
-    return tuple(specs)
+    return tuple(ParamSpec(f'{law.name}.{ch}.{g.name}', 'float',
+                           f'{law.title} gain {g.name} of the {ch} channel', g.unit_of(ch),
+                           g.lo, g.hi)
+                 for law in LAWS.values() for ch in CHANNELS for g in law.gains)
 
 
 OPTION_SPECS = (
-    ParamSpec('law', 'str', 'control law', choices=tuple(cc.LAWS)),
+    ParamSpec('law', 'str', 'control law', choices=tuple(LAWS)),
     ParamSpec('ctrl_mass', 'bool', 'controller knows the actual mass (else nominal_mass)'),
     ParamSpec('nominal_mass', 'float', 'model mass when ctrl_mass is false', 'kg', 0.05, 100.0),
     ParamSpec('alloc', 'str', 'rotor allocation', choices=tuple(ALLOC_MODES)),
@@ -80,17 +62,18 @@ def default_params():
 
 def gain_array(law, params):
     """
-    Return the (6, 4) gain array of control_core for a law from a flat parameter dict.
+    Return the gain array (laws.GAIN_SHAPE) of control_core for a law from a flat parameter
+    dict; the columns the law does not use are zero.
 
     :raises ConfigError: a missing gain
     """
-    g = np.zeros((6, 4))
-    for i, ch in enumerate(cc.CHANNELS):
-        for name, col in zip(GAIN_NAMES[law], GAIN_COLUMNS[law]):
-            key = f'{law}.{ch}.{name}'
+    g = np.zeros(GAIN_SHAPE)
+    for i, ch in enumerate(CHANNELS):
+        for gain in LAWS[law].gains:
+            key = f'{law}.{ch}.{gain.name}'
             if key not in params:
                 raise ConfigError(f'parameters: {key}: missing required value')
-            g[i, col] = params[key]
+            g[i, gain.column] = params[key]
     return g
 
 
@@ -98,20 +81,13 @@ def check_consistency(params):
     """
     Return None if the parameter set is consistent, else a one-line reason.
 
-    Each law needs a positive surface slope / gains per channel so that the error converges.
+    Each law's gains must pass its rule (quad_bsmc.laws.<law>.rule: a positive surface
+    slope / gains per channel, so that the error converges), whichever law is flown.
     """
-    for law in GAIN_NAMES:
-        for ch in cc.CHANNELS:
-            get = params.get
-            if law == 'bsmc':
-                slope = get(f'bsmc.{ch}.c1', 1.0) + get(f'bsmc.{ch}.lam', 1.0)
-                if slope <= 0.0:
-                    return f'bsmc.{ch}: c1 + lam must be > 0 (surface slope)'
-            elif law == 'smc':
-                if get(f'smc.{ch}.lam', 1.0) <= 0.0:
-                    return f'smc.{ch}.lam must be > 0'
-            elif get(f'bsc.{ch}.c1', 1.0) <= 0.0 or get(f'bsc.{ch}.c2', 1.0) <= 0.0:
-                return f'bsc.{ch}: c1 and c2 must be > 0'
+    for law in LAWS.values():
+        why = law.check(params)
+        if why:
+            return why
     return None
 
 
@@ -122,7 +98,7 @@ def pack_config(params, dt):
     :param dt: control period [s] (the command filter's step)
     """
     c = np.zeros(cc.N_C)
-    c[cc.C_LAW] = cc.LAWS[params['law']]
+    c[cc.C_LAW] = LAWS[params['law']].id
     c[cc.C_MHAT] = params['vehicle.mass'] if params['ctrl_mass'] else params['nominal_mass']
     for idx, key in ((cc.C_G, 'g'), (cc.C_L, 'arm_length'), (cc.C_K, 'k_thrust'),
                      (cc.C_B, 'b_drag'), (cc.C_JR, 'j_rotor'), (cc.C_IXX, 'ixx'),
@@ -168,7 +144,7 @@ class ControlOutput:
 
 class Controller:
     """
-    BSMC, SMC or BSC behind one call shape: update(t, meas, ref) -> ControlOutput.
+    Any law of quad_bsmc.laws behind one call shape: update(t, meas, ref) -> ControlOutput.
 
     The controller never reads ROS parameters: gains and options come in as a flat dict,
     checked here (validate + consistency) before anything changes.

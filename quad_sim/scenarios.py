@@ -10,7 +10,7 @@ import math
 from dataclasses import dataclass, field, replace
 
 
-from quad_sim.config import ConfigError, config_path, load_yaml
+from quad_sim.config import ConfigError, config_path, load_param_file, load_yaml
 from quad_sim.disturbances import wind_array
 from quad_sim.trajectories import trajectory_array
 
@@ -18,7 +18,22 @@ SCENARIO_FILE = 'scenarios.yaml'
 SCENARIO_KEYS = ('trajectory', 'duration', 'mass', 'law', 'wind', 'tau_m', 'odom_noise',
                  'odom_delay', 'description')
 NOISE_KEYS = ('pos_std', 'att_std', 'vel_std', 'rate_std', 'seed')
-LAWS = ('bsmc', 'smc', 'bsc')
+CONTROLLER_FILE = 'controller.yaml'
+CONTROLLER_NODE = 'bsmc_controller'   # docs/INTERFACES.md
+
+
+def law_names():
+    """
+    Return the control laws config/controller.yaml has gains for, in file order.
+
+    quad_sim may not import quad_bsmc, whose registry (quad_bsmc.laws) names the laws; every
+    registered law has its gain block '<law>.<channel>.<gain>' in the controller's file (its
+    defaults; test_laws checks it), so the blocks name the laws a scenario may fly.
+
+    :raises ConfigError: the controller's file is missing or malformed
+    """
+    flat = load_param_file(config_path(CONTROLLER_FILE), (CONTROLLER_NODE,))
+    return tuple(dict.fromkeys(k.split('.')[0] for k in flat if k.count('.') == 2))
 
 
 @dataclass(frozen=True)
@@ -32,7 +47,7 @@ class Scenario:
     :param shape: trajectory shape parameters
     :param duration: simulated time [s]
     :param mass: vehicle mass incl. payload [kg]
-    :param law: 'bsmc', 'smc' or 'bsc'
+    :param law: a control law of config/controller.yaml ('bsmc', 'smc', 'bsc', ...)
     :param wind_scale: wind magnitude factor [-] (0 = calm)
     :param tau_m: motor time constant [s] (0 = ideal)
     :param odom_noise: Gaussian odometry noise std devs [m, rad, m/s, rad/s] and seed
@@ -108,15 +123,16 @@ def load_scenarios(path=None):
     except ValueError as exc:
         raise ConfigError(f'{path}: {exc}') from None
     out = {}
+    laws = law_names()
     for sname, body in data['scenarios'].items():
         if not isinstance(body, dict):
             raise ConfigError(f'{path}: scenarios.{sname}: expected a mapping')
         out[sname] = _build(path, sname, dict(data['defaults'], **body), trajs,
-                            data['wind_model'])
+                            data['wind_model'], laws)
     return out, data
 
 
-def _build(path, name, body, trajs, wind_model):
+def _build(path, name, body, trajs, wind_model, laws):
     key = f'scenarios.{name}'
     for k in body:
         if k not in SCENARIO_KEYS:
@@ -127,8 +143,8 @@ def _build(path, name, body, trajs, wind_model):
     if not isinstance(tname, str) or tname not in trajs:
         raise ConfigError(f'{path}: {key}.trajectory: unknown trajectory {tname!r}')
     law = body.get('law', 'bsmc')
-    if law not in LAWS:
-        raise ConfigError(f'{path}: {key}.law: {law!r} is not one of {", ".join(LAWS)}')
+    if law not in laws:
+        raise ConfigError(f'{path}: {key}.law: {law!r} is not one of {", ".join(laws)}')
     wind = body.get('wind', {})
     if not isinstance(wind, dict) or set(wind) - {'scale'}:
         raise ConfigError(f'{path}: {key}.wind: expected {{scale: number}}')

@@ -17,11 +17,13 @@ from hypothesis import strategies as st
 from quad_bsmc import closed_loop
 from quad_bsmc import control_core as cc
 from quad_bsmc.controllers import Controller, default_params
+from quad_bsmc.laws import LAWS as REGISTRY
+from quad_bsmc.laws.base import CHANNELS, switch
 from quad_sim import trajectories as tr
 from quad_sim.config import ConfigError, defaults, PLANT_SPECS, VEHICLE_SPECS
 from quad_sim.scenarios import get_scenario
 
-LAWS = ('bsmc', 'smc', 'bsc')
+LAWS = ('bsmc', 'smc', 'bsc')   # the laws of docs/MODEL.md 2 and 3 (per-law oracles below)
 DT = 1e-3
 
 
@@ -156,7 +158,7 @@ def test_bsmc_channel_law_is_model_md_2_1(g, e1, e1d, dd, cross):
     """nu = chi_dd + (c1 + lam)(e2 - c1 e1) + k1 sgn(s) + k2 s, s = lam e1 + e2
     (docs/MODEL.md 2.1)."""
     c1, lam, k1, k2 = g
-    nu, s, sw = cc.channel_law(cc.LAW_BSMC, np.array(g), e1, e1d, dd, 0.0, cross)
+    nu, s, sw = REGISTRY['bsmc'].channel(np.array([g]), 0, e1, e1d, dd, 0.0, cross)
     e2 = e1d + c1 * e1                    # virtual error (step 1)
     s_ref = lam * e1 + e2                 # sliding surface (step 2)
     assert s == pytest.approx(s_ref, rel=1e-12, abs=1e-9)
@@ -170,8 +172,8 @@ def test_bsmc_channel_law_is_model_md_2_1(g, e1, e1d, dd, cross):
 def test_bsc_channel_law_is_model_md_3(g, e1, e1d, dd):
     """BSC: e2 = e1d + c1 e1, nu = chi_dd + c1 e1d + e1 + c2 e2, reported s = e2, no switch."""
     c1, c2 = g
-    nu, s, sw = cc.channel_law(cc.LAW_BSC, np.array([c1, c2, 0.0, 0.0]), e1, e1d, dd, 0.0,
-                               False)
+    nu, s, sw = REGISTRY['bsc'].channel(np.array([[c1, c2, 0.0, 0.0]]), 0, e1, e1d, dd, 0.0,
+                                        False)
     e2 = e1d + c1 * e1
     assert s == pytest.approx(e2, rel=1e-12, abs=1e-12)
     assert sw == 0.0
@@ -182,8 +184,8 @@ def test_bsc_channel_law_is_model_md_3(g, e1, e1d, dd):
 @settings(max_examples=300, deadline=None)
 def test_smc_channel_law_is_model_md_3(lam, k1, e1, e1d, dd):
     """SMC: s = e1d + lam e1, nu = chi_dd + lam e1d + k1 sgn(s)."""
-    nu, s, sw = cc.channel_law(cc.LAW_SMC, np.array([0.0, lam, k1, 0.0]), e1, e1d, dd, 0.0,
-                               False)
+    nu, s, sw = REGISTRY['smc'].channel(np.array([[0.0, lam, k1, 0.0]]), 0, e1, e1d, dd, 0.0,
+                                        False)
     assert s == pytest.approx(e1d + lam * e1, rel=1e-12, abs=1e-12)
     assert nu == pytest.approx(dd + lam * e1d + k1 * np.sign(s), rel=1e-12, abs=1e-9)
 
@@ -192,7 +194,7 @@ def test_smc_controller_equals_bsmc_with_c1_and_k2_zero():
     """law=smc gives bit-identical outputs to law=bsmc with c1 = k2 = 0 and SMC's lam, k1."""
     p = params(law='smc')
     same = {'law': 'bsmc'}
-    for ch in cc.CHANNELS:
+    for ch in CHANNELS:
         same.update({f'bsmc.{ch}.c1': 0.0, f'bsmc.{ch}.k2': 0.0,
                      f'bsmc.{ch}.lam': p[f'smc.{ch}.lam'], f'bsmc.{ch}.k1': p[f'smc.{ch}.k1']})
     smc, bsmc = Controller(p, DT), Controller(params(**same), DT)
@@ -209,11 +211,11 @@ def test_smc_controller_equals_bsmc_with_c1_and_k2_zero():
 
 def test_sgn_of_zero_is_zero():
     """sgn(0) = 0 (also -0.0); zero error leaves nu = chi_dd exactly."""
-    assert cc.switch(0.0, 0.0) == 0.0
-    assert cc.switch(-0.0, 0.0) == 0.0
-    assert cc.switch(1e-300, 0.0) == 1.0 and cc.switch(-1e-300, 0.0) == -1.0
-    nu, s, sw = cc.channel_law(cc.LAW_BSMC, np.array([2.0, 0.5, 7.0, 5.0]), 0.0, 0.0, 0.3,
-                               0.0, False)
+    assert switch(0.0, 0.0) == 0.0
+    assert switch(-0.0, 0.0) == 0.0
+    assert switch(1e-300, 0.0) == 1.0 and switch(-1e-300, 0.0) == -1.0
+    nu, s, sw = REGISTRY['bsmc'].channel(np.array([[2.0, 0.5, 7.0, 5.0]]), 0, 0.0, 0.0, 0.3,
+                                         0.0, False)
     assert (nu, s, sw) == (0.3, 0.0, 0.0)
 
 
@@ -221,7 +223,7 @@ def test_sgn_of_zero_is_zero():
 @settings(max_examples=200, deadline=None)
 def test_boundary_layer_is_saturation(s, eps):
     """With eps > 0, sgn(s) becomes sat(s / eps) = clip(s / eps, -1, 1)."""
-    assert cc.switch(s, eps) == pytest.approx(min(max(s / eps, -1.0), 1.0), rel=1e-15)
+    assert switch(s, eps) == pytest.approx(min(max(s / eps, -1.0), 1.0), rel=1e-15)
 
 
 # --- hover ---------------------------------------------------------------------------------------

@@ -27,6 +27,7 @@ from quad_bsmc.apps import tune
 from quad_bsmc import control_core as cc
 from quad_bsmc import ga as G
 from quad_bsmc.controllers import default_params, gain_array
+from quad_bsmc.laws import LAWS
 from quad_sim import model as qm
 from quad_sim.config import config_path, defaults, PLANT_SPECS, VEHICLE_SPECS
 from quad_sim.disturbances import wind_eval
@@ -96,8 +97,8 @@ def solve_ivp_loop(su, g, n_steps):
 def one_ga_run(problem, seed, population=50, generations=100):
     """Run one GA run on a TuneProblem; return (GAResult, wall [s], CPU [s])."""
     opts = G.GAOptions(population=population, generations=generations)
-    ga = G.GA(problem.objective, np.full(problem.n_vars, tune.LOWER),
-              np.full(problem.n_vars, tune.UPPER), opts, seed=[seed, 0],
+    lower, upper = LAWS[problem.law].gene_box()
+    ga = G.GA(problem.objective, lower, upper, opts, seed=[seed, 0],
               initial=problem.default_genes[None])
     c0, t0 = time.process_time(), time.perf_counter()
     res = ga.run()
@@ -152,7 +153,7 @@ def main(argv=None):
     rng = np.random.default_rng(0)
     for n, dur in ((50, 20.0), (1000, 5.0)):
         su = batch.setup(circle, veh, plant, params, duration=dur)
-        gs = g0 * rng.uniform(0.8, 1.25, (n, 6, 4))
+        gs = g0 * rng.uniform(0.8, 1.25, (n,) + g0.shape)
         w, c, r = best_of(lambda: batch.evaluate_setups(gs, su, threads=threads), 3)
         steps = int(r.steps.sum())
         say(f'batch {n:4d} vehicles x {dur:g} s, {threads} threads: {steps / w:,.0f} '

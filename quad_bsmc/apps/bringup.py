@@ -17,6 +17,7 @@ import sys
 import time
 
 from quad_bsmc.analysis import bag_metrics
+from quad_bsmc.laws import LAWS
 from quad_bsmc.run_setup import node_params, run_of
 from quad_bsmc.apps.suite import main_from_bringup
 from quad_sim.bag import BagError
@@ -32,7 +33,7 @@ def parse_args(argv):
         prog='quad_bringup',
         description='Fly a scenario through the four-node ROS 2 graph, record it, print metrics.')
     ap.add_argument('--scenario', default='circle', help='scenario name (config/scenarios.yaml)')
-    ap.add_argument('--law', choices=('bsmc', 'smc', 'bsc'), help='control law (default: the '
+    ap.add_argument('--law', choices=tuple(LAWS), help='control law (default: the '
                     "scenario's)")
     ap.add_argument('--mass', type=float, help='vehicle mass incl. payload [kg]')
     ap.add_argument('--wind', type=float, help='wind scale [-] (0 = calm, 1 = the paper bounds)')

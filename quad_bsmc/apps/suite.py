@@ -29,6 +29,7 @@ import numpy as np
 
 from quad_bsmc import control_core as cc
 from quad_bsmc import metrics
+from quad_bsmc.laws import REPORT_ORDER
 from quad_sim.cli import EXIT_DIVERGED, EXIT_OK
 from quad_sim.config import ConfigError, defaults, PLANT_SPECS, validate, VEHICLE_SPECS
 from quad_sim.scenarios import load_suite
@@ -37,7 +38,7 @@ AXES = metrics.AXES
 BOUND_T0 = 5.0        # [s] 'bounded' is judged after take-off (docs/MODEL.md 6 window start)
 BOUND_POS = 0.5       # [m] 'bounded': ‖p - p_d‖ stays below this for t >= BOUND_T0
 AGREE_REL = 1e-6      # [-] graph vs in-process agreement required on every metric
-SUMMARY_RUNS = ('compare_bsc', 'compare_smc', 'compare_bsmc')   # records kept for figures
+SUMMARY_RUNS = tuple(f'compare_{law}' for law in REPORT_ORDER)   # records kept for figures
 
 # The paper's numbers as docs/MODEL.md 5 lists them (Tables 3-5 totals, per-axis values where the
 # text has them). Step metrics: rise [s], settling [s], overshoot [-]; yaw: 'reached within' [s].
@@ -643,8 +644,7 @@ def report(results, meta, figs):
         a('Circle, calm, default gains of `config/controller.yaml` (docs/MODEL.md 2.7 and 3). '
           'Paper: total IAE only.\n')
         rows = []
-        for lab in ('compare_bsc', 'compare_smc', 'compare_bsmc', 'compare_bsc_m12',
-                    'compare_smc_m12', 'compare_bsmc_m12'):
+        for lab in [f'compare_{law}{suf}' for suf in ('', '_m12') for law in REPORT_ORDER]:
             if lab not in R:
                 continue
             r = R[lab]
@@ -772,9 +772,9 @@ def report(results, meta, figs):
           'controller sees the noisy, delayed odometry). A diverged run\'s IAE covers only '
           'the time before it diverged.\n')
         base = {r.scenario.law: r for r in results if r.label in
-                ('compare_bsc', 'compare_smc', 'compare_bsmc')}
+                [f'compare_{law}' for law in REPORT_ORDER]}
         rows = []
-        for law in ('bsc', 'smc', 'bsmc'):
+        for law in REPORT_ORDER:
             for cond in ('none',) + tuple(c for c, _ in LIMIT_CONDITIONS):
                 r = base.get(law) if cond == 'none' else R.get(f'{cond}_{law}')
                 if r is None:
@@ -905,7 +905,7 @@ def limitation_text(results):
     out = []
     for cond, what in LIMIT_CONDITIONS:
         parts, runs = [], {}
-        for law in ('bsc', 'smc', 'bsmc'):
+        for law in REPORT_ORDER:
             b, r = R.get(f'compare_{law}'), R.get(f'{cond}_{law}')
             if b is None or r is None:
                 continue
@@ -1128,13 +1128,13 @@ def summary_figures(results, fig_dir):
     if any(r.group == 'limitations' for r in results):
         fig, axs = plt.subplots(1, 2, figsize=(9.0, 3.5))
         w = 0.25
-        for j, law in enumerate(('bsc', 'smc', 'bsmc')):
+        for j, law in enumerate(REPORT_ORDER):
             iae, ci = [], []
             for cond in conds:
                 r = R.get(f'compare_{law}') if cond == 'none' else R.get(f'{cond}_{law}')
                 iae.append(r.metrics['iae']['total'] if r else np.nan)
                 ci.append(r.metrics['chattering_index'] if r else np.nan)
-            xs = np.arange(len(conds)) + (j - 1) * w
+            xs = np.arange(len(conds)) + (j - (len(REPORT_ORDER) - 1) / 2) * w
             axs[0].bar(xs, iae, w, label=law.upper())
             axs[1].bar(xs, ci, w, label=law.upper())
         for ax, lab in ((axs[0], 'total IAE'), (axs[1], 'CI [1/s] (dt 1 ms)')):

@@ -1,6 +1,7 @@
 """
-quad_tune: tune the gains of bsmc, smc or bsc with the GA of docs/MODEL.md 4.3 on the batch
-evaluator (quad_bsmc.batch), for one scenario or a weighted set of them.
+quad_tune: tune the gains of a control law of quad_bsmc.laws (bsmc, smc, bsc, ...) with the GA
+of docs/MODEL.md 4.3 on the batch evaluator (quad_bsmc.batch), for one scenario or a weighted
+set of them.
 
     quad_tune --law bsmc --scenario circle                        # the paper's protocol
     quad_tune --law smc --scenario circle:1 --scenario circle_m18:0.5 --runs 5
@@ -8,11 +9,13 @@ evaluator (quad_bsmc.batch), for one scenario or a weighted set of them.
 
 Objective (docs/MODEL.md 4.2), per scenario s with weight w_s:
     J = sum_s w_s J_s,  J_s = total IAE_s + 1e3 * saturated-step fraction_s,
-    J_s = 1e6 if the run diverged (and for a gain vector the controller would reject,
-    e.g. c1 + lam = 0).
-Genes, in the order of docs/MODEL.md 2.7, bounds [0, 100]: bsmc c1, lam, k1, k2 per channel
-(24), smc lam, k1 (12; c1 = k2 = 0), bsc c1, c2 (12). The law's default gains are one
-individual of the initial population (--no-init-defaults for a purely random start).
+    J_s = 1e6 if the run diverged (and for a gain vector the controller would reject:
+    the law's consistency rule, e.g. c1 + lam = 0).
+Genes: the law's gains channel by channel (quad_bsmc.laws.base.Law.gene_layout; for bsmc the
+order of docs/MODEL.md 2.7), bounds the law's GA box ([0, 100] for every gain of bsmc, smc
+and bsc): bsmc c1, lam, k1, k2 per channel (24), smc lam, k1 (12), bsc c1, c2 (12). The law's
+default gains are one individual of the initial population (--no-init-defaults for a purely
+random start).
 
 Outputs: --out FILE, a ROS parameter YAML (bsmc_controller: ros__parameters: law and
 <law>.<channel>.<gain>) that bsmc_controller takes with --params-file; FILE with the
@@ -37,15 +40,14 @@ import time
 import numpy as np
 
 from quad_bsmc import batch
-from quad_bsmc.control_core import CHANNELS
 from quad_bsmc import ga as G
-from quad_bsmc.controllers import (CONTROLLER_NODE, default_params, GAIN_COLUMNS,
-                                   GAIN_NAMES, gain_array, gain_specs)
+from quad_bsmc.controllers import CONTROLLER_NODE, default_params, gain_array
+from quad_bsmc.laws import GAIN_SHAPE, LAWS
+from quad_bsmc.laws.base import CHANNELS
 from quad_sim.config import ConfigError, defaults, PLANT_SPECS, VEHICLE_SPECS
 from quad_sim.scenarios import get_scenario, load_scenarios
 from quad_sim.cli import EXIT_OK, EXIT_USAGE, UsageError
 
-LOWER, UPPER = 0.0, 100.0          # GA box of every gain (docs/MODEL.md 4.3)
 DEFAULT_DURATION = 20.0            # [s] tuning run length (docs/MODEL.md 4.3)
 DEFAULT_VALIDATE = ('circle', 'figure8', 'helix', 'circle_m0.5', 'circle_m10', 'circle_m15',
                     'circle_m18')
@@ -55,15 +57,11 @@ CHECKPOINT_VERSION = 1
 # --------------------------------------------------------------------------- genes
 def gene_layout(law):
     """
-    Return the genes of a law in docs/MODEL.md 2.7 order as (row, column, name) of the gain array.
+    Return the genes of a law as (row, column, name) of the gain array (Law.gene_layout).
 
-    :param law: 'bsmc' (24 genes), 'smc' or 'bsc' (12 genes)
+    :param law: a name of quad_bsmc.laws.LAWS ('bsmc': 24 genes, 'smc', 'bsc': 12)
     """
-    out = []
-    for row, ch in enumerate(CHANNELS):
-        for name, col in zip(GAIN_NAMES[law], GAIN_COLUMNS[law]):
-            out.append((row, col, f'{name}_{ch}'))
-    return out
+    return LAWS[law].gene_layout()
 
 
 def gene_names(law):
@@ -73,36 +71,29 @@ def gene_names(law):
 
 def genes_to_gains(law, x):
     """
-    Return gain arrays (P, 6, 4) of control_core from gene vectors x (P, n); unused 0.
+    Return gain arrays (P,) + laws.GAIN_SHAPE of control_core from gene vectors x (P, n);
+    unused 0.
 
     :param x: gene vectors (P, n) or (n,)
     """
     x = np.atleast_2d(np.asarray(x, dtype=float))
-    g = np.zeros((len(x), 6, 4))
+    g = np.zeros((len(x),) + GAIN_SHAPE)
     for j, (row, col, _) in enumerate(gene_layout(law)):
         g[:, row, col] = x[:, j]
     return g
 
 
 def gains_to_genes(law, g):
-    """Return the gene vector (n,) of one gain array (6, 4)."""
+    """Return the gene vector (n,) of one gain array (laws.GAIN_SHAPE)."""
     return np.array([g[row, col] for row, col, _ in gene_layout(law)])
 
 
 def consistent(law, x):
     """
-    Return (P,) bool: the controller accepts the gene vectors (controllers.check_consistency).
-
-    bsmc: c1 + lam > 0 per channel; smc: lam > 0; bsc: c1 > 0 and c2 > 0.
+    Return (P,) bool: the controller accepts the gene vectors (controllers.check_consistency):
+    every channel passes the law's rule (bsmc: c1 + lam > 0; smc: lam > 0; bsc: c1, c2 > 0).
     """
-    g = genes_to_gains(law, x)
-    if law == 'bsmc':
-        ok = g[:, :, 0] + g[:, :, 1] > 0.0
-    elif law == 'smc':
-        ok = g[:, :, 1] > 0.0
-    else:
-        ok = (g[:, :, 0] > 0.0) & (g[:, :, 1] > 0.0)
-    return ok.all(axis=1)
+    return LAWS[law].consistent(genes_to_gains(law, x)).all(axis=1)
 
 
 def gains_params(law, x):
@@ -207,8 +198,7 @@ class TuneProblem:
 
 # --------------------------------------------------------------------------- outputs
 def _units(law, ch):
-    spec = {s.name: s.unit for s in gain_specs()}
-    return ', '.join(spec[f'{law}.{ch}.{n}'] for n in GAIN_NAMES[law])
+    return ', '.join(g.unit_of(ch) for g in LAWS[law].gains)
 
 
 def write_params_yaml(path, law, x, note):
@@ -230,7 +220,7 @@ def write_params_yaml(path, law, x, note):
              f'    law: {law}  # [-] source: quad_tune --law',
              f'    {law}:']
     for ch in CHANNELS:
-        body = ', '.join(f'{n}: {vals[f"{law}.{ch}.{n}"]!r}' for n in GAIN_NAMES[law])
+        body = ', '.join(f'{n}: {vals[f"{law}.{ch}.{n}"]!r}' for n in LAWS[law].gain_names)
         lines.append(f'      {ch}: {{{body}}}  # [{_units(law, ch)}] source: quad_tune GA')
     tmp = f'{path}.tmp'
     with open(tmp, 'w', encoding='utf-8') as f:
@@ -298,8 +288,9 @@ def parse_scenario(text):
 def build_parser():
     """Return the argparse parser of quad_tune."""
     ap = argparse.ArgumentParser(
-        prog='quad_tune', description='Tune bsmc/smc/bsc gains with the GA of docs/MODEL.md 4.3.')
-    ap.add_argument('--law', choices=('bsmc', 'smc', 'bsc'), default='bsmc',
+        prog='quad_tune',
+        description=f'Tune {"/".join(LAWS)} gains with the GA of docs/MODEL.md 4.3.')
+    ap.add_argument('--law', choices=tuple(LAWS), default='bsmc',
                     help='control law whose gains are tuned (default bsmc)')
     ap.add_argument('--scenario', action='append', metavar='NAME[:W]',
                     help='tuning scenario of config/scenarios.yaml with weight W (default 1); '
@@ -442,8 +433,8 @@ class Tuner:
 
     def _new_ga(self, r):
         init = self.problem.default_genes[None] if self.st['init_defaults'] else None
-        return G.GA(self.problem.objective, np.full(self.problem.n_vars, LOWER),
-                    np.full(self.problem.n_vars, UPPER), ga_options(self.st),
+        lower, upper = LAWS[self.st['law']].gene_box()
+        return G.GA(self.problem.objective, lower, upper, ga_options(self.st),
                     seed=run_seed(self.st, r), initial=init)
 
     def checkpoint(self):

@@ -30,7 +30,7 @@ from quad_bsmc.laws import GAIN_SHAPE
 from quad_sim import model as qm
 from quad_sim.disturbances import N_WIND, wind_eval
 from quad_sim.frames import N_ODOM, odom_to_state, state_to_odom, step_time, yaw_roundtrip
-from quad_sim.trajectories import N_REF, R_PSI, traj_eval, TRAJ_PARAMS
+from quad_sim.trajectories import N_REF, N_TRAJ_PARAMS, R_PSI, traj_eval
 
 # per-vehicle result row
 R_IAE = 0        # IAE x, y, z [m s], phi, theta, psi [rad s] (6)
@@ -38,7 +38,7 @@ R_NSAT = 6       # number of saturated steps
 R_WMAX = 7       # largest applied rotor speed [rad/s]
 R_DONE = 8       # steps done (= n_steps unless diverged)
 N_RES = 9
-N_TP = max(len(v) for v in TRAJ_PARAMS.values())  # trajectory parameter slots
+N_TP = N_TRAJ_PARAMS  # trajectory parameter slots
 
 DIVERGED_J = 1e6     # objective of a diverged run (docs/MODEL.md 4.2)
 SAT_WEIGHT = 1e3     # rho: weight of the saturated-step fraction (docs/MODEL.md 4.2)
@@ -106,7 +106,7 @@ def simulate(p, c, g, kind, tp, wp, dt, dt_ns, substeps, n_steps, s0, div_angle,
     :param p: packed vehicle constants (N_P,)
     :param c: packed controller constants (N_C,)
     :param g: gain array (laws.GAIN_SHAPE) of control_core
-    :param kind: trajectory kind (TRAJ_*)
+    :param kind: trajectory kind id (quad_sim.trajectories.TRAJ_KINDS)
     :param tp: trajectory shape parameters (N_TP,)
     :param wp: packed wind parameters (N_WIND,)
     :param dt: step [s]

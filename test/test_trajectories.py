@@ -234,3 +234,45 @@ def test_yaw_roundtrip_wraps_to_principal_value(psi):
     back = frames.yaw_roundtrip(psi)
     assert -math.pi <= back <= math.pi
     assert angle_gap(back, psi) < 1e-14
+
+
+# --- the registry --------------------------------------------------------------------------------
+
+
+def test_unknown_kind_is_an_error_naming_the_known_ones():
+    """A kind name no entry has raises naming every registered kind; an id no entry has
+    gives a NaN reference, never another kind's (the old chain's else meant helix)."""
+    with pytest.raises(ValueError) as err:
+        tr.trajectory_array('spiral', {'radius': 1.0})
+    assert all(k.name in str(err.value) for k in tr.KINDS)
+    unknown = max(k.id for k in tr.KINDS) + 1
+    assert np.isnan(ref_at(unknown, np.ones(tr.N_TRAJ_PARAMS), 1.0)).all()
+
+
+def test_registry_ids_units_and_ranges():
+    """Ids are stable and distinct; a shape parameter shared by kinds has one unit and range
+    (trajectory_generator declares it once) and every one has an SI unit; the four kinds of
+    docs/MODEL.md 5 keep their ids and parameter order."""
+    assert [(k.id, k.name) for k in tr.KINDS][:4] == [
+        (0, 'setpoint'), (1, 'circle'), (2, 'figure8'), (3, 'helix')]
+    assert len({k.id for k in tr.KINDS}) == len(tr.KINDS)
+    assert tr.TRAJ_PARAMS['figure8'] == ('ax', 'ay', 'omega', 'z', 'yaw')
+    for k in tr.KINDS:
+        for p in k.params:
+            assert tr.SHAPES[p.name] == p and p.unit in ('m', 'rad', 'rad/s', 'm/s')
+            assert p.lo == -tr.SHAPE_LIMIT and p.hi == tr.SHAPE_LIMIT
+
+
+@pytest.mark.parametrize('kind', [k.name for k in tr.KINDS])
+def test_every_kind_evaluates_its_own_kernel(kind):
+    """Each registered kind, through traj_eval, writes what its own kernel writes (on a
+    zeroed reference) at several times, finite for finite parameters."""
+    spec = tr.BY_NAME[kind]
+    shape = {p.name: 0.3 + 0.1 * i for i, p in enumerate(spec.params)}
+    kid, tp = tr.trajectory_array(kind, shape)
+    assert kid == spec.id and len(tp) == len(spec.params)
+    for t in TIMES:
+        own = np.zeros(tr.N_REF)
+        spec.kernel(tp, t, own)
+        got = ref_at(kid, tp, t)
+        assert np.array_equal(got, own) and np.isfinite(got).all()

@@ -29,23 +29,21 @@ from quad_sim.ros_common import (cdr_stamp_ns, CdrTemplate, current_values, DATA
                                  declare_specs, flush_publishers, init_ros, LATCHED_QOS,
                                  make_executor, set_stamp, SimTime, spin_batched, stamp_ns)
 from quad_sim.scenarios import load_scenarios
-from quad_sim.trajectories import N_REF, R_A, R_DDPSI, R_DPSI, R_P, R_PSI, R_V, TRAJ_KINDS, \
-    TRAJ_PARAMS, traj_eval, trajectory_array
+from quad_sim.trajectories import N_REF, R_A, R_DDPSI, R_DPSI, R_P, R_PSI, R_V, SHAPES, \
+    TRAJ_KINDS, TRAJ_PARAMS, traj_eval, trajectory_array
 
 NODE_NAME = 'trajectory_generator'
 # [s] wall time between bursts of taking /clock; a chunk is half a chunk ahead, so at 1 ms
 # steps this leaves 50 steps of slack for 5 ms of latency even at 10x real time
 BATCH_PERIOD = 0.005
-_UNITS = {'x': 'm', 'y': 'm', 'z': 'm', 'yaw': 'rad', 'radius': 'm', 'omega': 'rad/s',
-          'ax': 'm', 'ay': 'm', 'vz': 'm/s'}
-SHAPE_NAMES = tuple(sorted({n for names in TRAJ_PARAMS.values() for n in names}))
+SHAPE_NAMES = tuple(sorted(SHAPES))   # every kind's shape parameters (quad_sim.trajectories)
 TRAJ_SPECS = (
     ParamSpec('trajectory.kind', 'str', 'reference kind', choices=tuple(TRAJ_KINDS)),
     ParamSpec('duration', 'float', 'length of the published path, 0 = 60 s', 's', 0.0, 1e7),
     ParamSpec('horizon', 'int', 'points per reference message', '-', 1, 100000),
     ParamSpec('path_period', 'float', 'spacing of reference_path poses', 's', 1e-3, 100.0),
-) + tuple(ParamSpec(f'trajectory.{n}', 'float', f'shape parameter {n}', _UNITS[n], -1e6, 1e6)
-          for n in SHAPE_NAMES) + (PLANT_SPECS[1],)
+) + tuple(ParamSpec(f'trajectory.{n}', 'float', f'shape parameter {n}', SHAPES[n].unit,
+                    SHAPES[n].lo, SHAPES[n].hi) for n in SHAPE_NAMES) + (PLANT_SPECS[1],)
 
 
 # the float64 fields of a reference point that messages.reference_msg sets, in chunk_values order

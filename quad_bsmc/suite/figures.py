@@ -6,6 +6,7 @@ limitations).
 
 import os
 
+from quad_bsmc.laws import REPORT_ORDER
 import numpy as np
 
 from quad_bsmc import plots
@@ -13,7 +14,7 @@ from quad_bsmc.suite.claims import PAPER
 from quad_bsmc.suite.findings import setup
 from quad_bsmc.suite.runner import by_label, safe_name
 
-SUMMARY_RUNS = ('compare_bsc', 'compare_smc', 'compare_bsmc')   # records kept for figures
+SUMMARY_RUNS = tuple(f'compare_{law}' for law in REPORT_ORDER)   # records kept for figures
 INPUT_WINDOW = (20.0, 20.5)     # [s] span of the comparison of the inputs (chosen)
 DPI = 90
 
@@ -96,13 +97,13 @@ def summary_figures(results, fig_dir):
     if any(r.group == 'limitations' for r in results):
         fig, axs = plt.subplots(1, 2, figsize=(9.0, 3.5))
         w = 0.25
-        for j, law in enumerate(('bsc', 'smc', 'bsmc')):
+        for j, law in enumerate(REPORT_ORDER):
             iae, ci = [], []
             for cond in conds:
                 r = R.get(f'compare_{law}') if cond == 'none' else R.get(f'{cond}_{law}')
                 iae.append(r.metrics['iae']['total'] if r else np.nan)
                 ci.append(r.metrics['chattering_index'] if r else np.nan)
-            xs = np.arange(len(conds)) + (j - 1) * w
+            xs = np.arange(len(conds)) + (j - (len(REPORT_ORDER) - 1) / 2) * w
             axs[0].bar(xs, iae, w, label=law.upper())
             axs[1].bar(xs, ci, w, label=law.upper())
         dt_ms = results[0].metrics['dt'] * 1e3

@@ -9,6 +9,7 @@ config/controller.yaml (quad_bsmc.controllers.default_params).
 
 import os
 
+from quad_bsmc.laws import REPORT_ORDER
 from quad_bsmc.metrics import BOUND_T0
 from quad_bsmc.metrics_table import fmt, pct
 from quad_bsmc.suite.runner import by_label
@@ -80,7 +81,7 @@ def limitation_text(results):
     out = []
     for cond, what in LIMIT_CONDITIONS:
         parts, runs = [], {}
-        for law in ('bsc', 'smc', 'bsmc'):
+        for law in REPORT_ORDER:
             b, r = R.get(f'compare_{law}'), R.get(f'{cond}_{law}')
             if b is None or r is None:
                 continue

@@ -11,6 +11,7 @@ strict JSON (quad_sim.cli.json_text: an undefined metric is null).
 
 import os
 
+from quad_bsmc.laws import REPORT_ORDER
 import numpy as np
 
 from quad_bsmc.metrics import AXES, BOUND_POS, BOUND_T0, CHATTER_T0, HFR_CUTOFF
@@ -113,8 +114,7 @@ def _compare(results, R, summ):
          f'{findings.setup(first, mass=False)}, default gains of `config/controller.yaml` '
          '(docs/MODEL.md 2.7 and 3). Paper: total IAE only.\n']
     rows = []
-    for lab in ('compare_bsc', 'compare_smc', 'compare_bsmc', 'compare_bsc_m12',
-                'compare_smc_m12', 'compare_bsmc_m12'):
+    for lab in [f'compare_{law}{suf}' for suf in ('', '_m12') for law in REPORT_ORDER]:
         if lab not in R:
             continue
         r = R[lab]
@@ -295,9 +295,9 @@ def _limitations(results, R, summ):
          'controller sees the noisy, delayed odometry). A diverged run\'s IAE covers only the '
          'time before it diverged.\n']
     base = {r.scenario.law: r for r in results if r.label in
-            ('compare_bsc', 'compare_smc', 'compare_bsmc')}
+            [f'compare_{law}' for law in REPORT_ORDER]}
     rows = []
-    for law in ('bsc', 'smc', 'bsmc'):
+    for law in REPORT_ORDER:
         for cond in ('none',) + tuple(c for c, _ in findings.LIMIT_CONDITIONS):
             r = base.get(law) if cond == 'none' else R.get(f'{cond}_{law}')
             if r is None:

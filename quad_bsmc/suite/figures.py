@@ -6,10 +6,10 @@ limitations).
 
 import os
 
-from quad_bsmc.laws import REPORT_ORDER
 import numpy as np
 
 from quad_bsmc import plots
+from quad_bsmc.laws import REPORT_ORDER
 from quad_bsmc.suite.claims import PAPER
 from quad_bsmc.suite.findings import setup
 from quad_bsmc.suite.runner import by_label, safe_name

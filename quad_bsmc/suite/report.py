@@ -11,9 +11,9 @@ strict JSON (quad_sim.cli.json_text: an undefined metric is null).
 
 import os
 
-from quad_bsmc.laws import REPORT_ORDER
 import numpy as np
 
+from quad_bsmc.laws import REPORT_ORDER
 from quad_bsmc.metrics import AXES, BOUND_POS, BOUND_T0, CHATTER_T0, HFR_CUTOFF
 from quad_bsmc.metrics_table import Field, fmt, grid, pct, per_input, SUMMARY, table
 from quad_bsmc.suite import findings

@@ -250,6 +250,11 @@ def test_graph_equals_in_process(law, tmp_path):
     (test_graph_metrics_equal_in_process_run); a graph run costs some 15 s of process
     start-ups, so it is not flown twice."""
     from quad_bsmc.analysis import load_run
+    scn = get_scenario('circle').with_(law=law, duration=GRAPH_DURATION)
+    log = closed_loop.run(scn, VEH, PLANT, PARAMS)
+    # the in-process runs leave the kernels in numba's cache, so that bsmc_controller need
+    # not compile control_step within plant_sim's wait for its peers
+    Controller(params(law=law), DT).update(0.0, log.meas[0], log.ref[0])
     cmd = [sys.executable, '-m', 'quad_bsmc.apps.bringup', '--scenario', 'circle', '--law',
            law, '--duration', str(GRAPH_DURATION), '--bag-dir', str(tmp_path), '--bag-name',
            'run', '--json', '--quiet', '--domain-id', str(domains.take())]
@@ -257,8 +262,6 @@ def test_graph_equals_in_process(law, tmp_path):
                          timeout=300)
     assert res.returncode == 0, res.stderr[-2000:]
     m_graph = json.loads(res.stdout[res.stdout.index('{'):])
-    scn = get_scenario('circle').with_(law=law, duration=GRAPH_DURATION)
-    log = closed_loop.run(scn, VEH, PLANT, PARAMS)
     run = load_run(str(tmp_path / 'run'))
     assert run.meas.shape == log.meas.shape and (run.meas == log.meas).all()
     m_core = metrics.from_log(log, dict(VEH, **{'vehicle.mass': scn.mass}))

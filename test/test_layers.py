@@ -125,3 +125,13 @@ def test_the_walk_sees_function_local_imports():
     mods, edges = _graph()
     assert 'quad_sim.bag' in edges['quad_sim.apps.bag_play']   # imported inside open_bag()
     assert _cycles({'a': {'b'}, 'b': {'c'}, 'c': {'a'}, 'd': set()}) == [['a', 'b', 'c']]
+
+
+MAX_MODULE_LINES = 700  # a module longer than this holds more than one concern (issue 10)
+
+
+def test_no_module_is_a_big_room():
+    """Every module of the two packages stays under MAX_MODULE_LINES lines."""
+    sizes = {m: sum(1 for _ in open(p, encoding='utf-8')) for m, p in _modules().items()}
+    assert {m: n for m, n in sizes.items() if n > MAX_MODULE_LINES} == {}
+    assert max(sizes.values()) > 100   # the walk read the real modules

@@ -73,8 +73,13 @@ def ready_line(node):
     return f'{node}: ready'
 
 
-def about(path, why):
-    """Return the one line 'PATH: WHY', naming the path once even if why already starts with
-    it (the bag reader's errors do)."""
+def without_path(path, why):
+    """Return the error text why without a leading 'PATH: ' (the bag reader's errors name
+    the bag already)."""
     why = str(why)
-    return why if why.startswith(f'{path}: ') else f'{path}: {why}'
+    return why[len(path) + 2:] if why.startswith(f'{path}: ') else why
+
+
+def about(path, why):
+    """Return the one line 'PATH: WHY', naming the path once."""
+    return f'{path}: {without_path(path, why)}'

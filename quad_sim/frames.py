@@ -165,6 +165,13 @@ def yaw_roundtrip(psi):
     return _yaw_of_quat(q[0], q[1], q[2], q[3])
 
 
+def steps_of(duration, dt):
+    """Return the number of steps of a flight of duration [s] at step dt [s], or None for
+    duration 0 (until stopped): the plant flies them, the generator publishes no reference
+    beyond them."""
+    return int(round(duration / dt)) if duration > 0 else None
+
+
 @njit(cache=True, error_model='numpy', inline='always')
 def step_time(k, dt_ns):
     """Return the simulation time [s] of step k (dt_ns [ns] a step): the one rule of every

@@ -26,7 +26,7 @@ import numpy as np
 from quad_bsmc import metrics_table
 from quad_bsmc.metrics_table import diverged_text
 from quad_sim.cli import (about, EXIT_FAIL, EXIT_OK, EXIT_USAGE, json_text, UsageError,
-                          UsageParser)
+                          UsageParser, without_path)
 
 PROGRESS_MIN_BYTES = 8 << 20     # show progress from this bag size on (about 15 s of run)
 REPORT_KINDS = {'.md': 'md', '.markdown': 'md', '.html': 'html', '.htm': 'html'}
@@ -122,8 +122,7 @@ def analyse(bag, progress=True, notes=None):
     try:
         run = load_run(bag, progress=prog.scan, decode_progress=prog.decode)
     except BagError as exc:
-        why = about(bag, exc)[len(bag) + 2:]   # the reader's error may name the bag already
-        raise UsageError(f'{bag}: cannot read the bag: {why}') from None
+        raise UsageError(f'{bag}: cannot read the bag: {without_path(bag, exc)}') from None
     except (ValueError, ConfigError) as exc:
         raise UsageError(about(bag, exc)) from None
     finally:

@@ -46,7 +46,7 @@ from quad_sim.cli import EXIT_DIVERGED, EXIT_SILENT, EXIT_USAGE
 from quad_sim.config import (ConfigError, defaults, load_yaml, config_path, ParamSpec,
                              PLANT_SPECS, validate, VEHICLE_SPECS)
 from quad_sim.disturbances import wind_array, wind_eval
-from quad_sim.frames import N_ODOM, state_to_odom, step_time
+from quad_sim.frames import N_ODOM, state_to_odom, step_time, steps_of
 from quad_sim.messages import odom_msg
 from quad_sim.ros_common import (CdrTemplate, current_values, DATA_QOS, declare_specs,
                                  deserialize_checked, flush_publishers, MATCH_TIMEOUT,
@@ -156,7 +156,7 @@ class PlantNode(Node):
             sensors.seed(seed)   # once per run, on the thread that steps (as closed_loop.run)
         self.s = qm.initial_state()
         self.k = 0
-        self.n_steps = int(round(vals['duration'] / self.dt)) if vals['duration'] > 0 else None
+        self.n_steps = steps_of(vals['duration'], self.dt)
         self.pub_clock = self.create_publisher(Clock, '/clock', DATA_QOS)
         odom_type = type(odom_msg(np.zeros(N_ODOM), 0))
         self.pub_odom = self.create_publisher(odom_type, 'odom', DATA_QOS)

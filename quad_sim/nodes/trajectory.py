@@ -23,7 +23,7 @@ from trajectory_msgs.msg import MultiDOFJointTrajectory
 from quad_sim.cdr import stamp, stamp_ns
 from quad_sim.cli import EXIT_USAGE
 from quad_sim.config import ConfigError, config_path, defaults, ParamSpec, PLANT_SPECS, validate
-from quad_sim.frames import euler_to_quat, step_time
+from quad_sim.frames import euler_to_quat, step_time, steps_of
 from quad_sim.messages import reference_msg, WORLD_FRAME
 from quad_sim.ros_common import (CdrTemplate, current_values, DATA_QOS, declare_specs,
                                  flush_publishers, LATCHED_QOS, run_node, set_stamp, SimTime,
@@ -102,10 +102,9 @@ class TrajectoryNode(Node):
         self.dt_ns = int(round(v['plant.dt'] * 1e9))
         self.horizon = v['horizon']
         self.duration = v['duration']
-        # steps of the flight (the plant's n_steps): no chunk starts after the last one, so
-        # the bag ends with the flight (None: the flight runs until stopped)
-        self.n_steps = (int(round(v['duration'] / v['plant.dt'])) if v['duration'] > 0
-                        else None)
+        # steps of the flight, as the plant counts them: no chunk starts after the last one,
+        # so the bag ends with the flight
+        self.n_steps = steps_of(v['duration'], v['plant.dt'])
         self.pub_ref = self.create_publisher(MultiDOFJointTrajectory, 'reference', LATCHED_QOS)
         self.pub_path = self.create_publisher(Path, 'reference_path', LATCHED_QOS)
         self.create_subscription(Clock, '/clock', self._on_clock, DATA_QOS, raw=True)

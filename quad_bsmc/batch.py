@@ -25,8 +25,8 @@ import numpy as np
 from numba import njit, prange
 
 from quad_bsmc import control_core as cc
-from quad_bsmc.controllers import Controller
 from quad_bsmc.laws import GAIN_SHAPE
+from quad_bsmc.run_setup import arrays, RunSetup
 from quad_sim import model as qm
 from quad_sim.disturbances import N_WIND, wind_eval
 from quad_sim.frames import N_ODOM, odom_to_state, state_to_odom, step_time, yaw_roundtrip
@@ -171,42 +171,9 @@ class BatchResult:
         return np.where(self.diverged, diverged_j, j)
 
 
-@dataclass
-class RunSetup:
-    """
-    The arrays of one in-process run, built as closed_loop.run builds them.
-
-    :param p: packed vehicle constants (N_P,)
-    :param c: packed controller constants (N_C,)
-    :param law: control law name of the run
-    :param kind: trajectory kind id
-    :param tp: trajectory parameters (N_TP,), zero padded
-    :param wp: packed wind parameters (N_WIND,)
-    :param n_steps: steps of the run
-    :param dt: step [s]
-    :param substeps: RK4 substeps per step
-    :param div_angle: divergence roll/pitch limit [rad]
-    :param div_pos: divergence position limit [m]
-    :param s0: initial extended state (N_EXT,)
-    """
-
-    p: np.ndarray
-    c: np.ndarray
-    law: str
-    kind: int
-    tp: np.ndarray
-    wp: np.ndarray
-    n_steps: int
-    dt: float
-    substeps: int
-    div_angle: float
-    div_pos: float
-    s0: np.ndarray
-
-
 def setup(scenario, vehicle, plant_opts, ctrl_params, x0=None, duration=None):
     """
-    Return the RunSetup of a scenario, with the mass, law and tau_m of the scenario applied.
+    Return the RunSetup (quad_bsmc.run_setup.arrays()) of a scenario for the batch.
 
     :param scenario: quad_sim.scenarios.Scenario (odometry noise and delay must be off)
     :param vehicle: dict of 'vehicle.*' parameters
@@ -217,32 +184,11 @@ def setup(scenario, vehicle, plant_opts, ctrl_params, x0=None, duration=None):
     :raises ValueError: the scenario has odometry noise or delay (not in the batch)
     :raises ConfigError: invalid controller parameters
     """
-    noise = scenario.odom_noise or {}
-    if any(float(v) > 0.0 for k, v in noise.items() if k != 'seed') or (
-            scenario.odom_delay > 0.0):
+    su = arrays(scenario, vehicle, plant_opts, ctrl_params, x0, duration)
+    if su.sensed:
         raise ValueError(f'scenario {scenario.name!r}: odometry noise and delay are not '
                          'supported by the batch evaluator')
-    veh = dict(vehicle)
-    veh['vehicle.mass'] = scenario.mass
-    veh['vehicle.tau_m'] = scenario.tau_m
-    vp = qm.VehicleParams(**{k.split('.', 1)[1]: v for k, v in veh.items()})
-    dt = float(plant_opts['plant.dt'])
-    cp = dict(ctrl_params)
-    cp.update(veh)
-    cp['law'] = scenario.law
-    ctrl = Controller(cp, dt)
-    kind, tp = scenario.trajectory_arrays()
-    tpad = np.zeros(N_TP)
-    tpad[:len(tp)] = tp
-    dur = scenario.duration if duration is None else duration
-    substep = plant_opts['plant.dt'] / plant_opts['plant.substeps']
-    return RunSetup(p=vp.pack(plant_opts['plant.model'], substep), c=ctrl.c, law=scenario.law,
-                    kind=int(kind), tp=tpad, wp=scenario.wind_arrays(),
-                    n_steps=int(round(dur / dt)), dt=dt,
-                    substeps=int(plant_opts['plant.substeps']),
-                    div_angle=float(plant_opts['plant.diverge_angle']),
-                    div_pos=float(plant_opts['plant.diverge_position']),
-                    s0=qm.initial_state(x0))
+    return su
 
 
 def _rows(a, n, width, dtype=float):

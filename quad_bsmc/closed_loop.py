@@ -12,8 +12,8 @@ import numpy as np
 from numba import njit
 
 from quad_bsmc import control_core as cc
-from quad_bsmc.controllers import Controller
 from quad_bsmc.record import Record
+from quad_bsmc.run_setup import arrays
 from quad_sim import model as qm
 from quad_sim import sensors
 from quad_sim.disturbances import wind_eval
@@ -93,7 +93,7 @@ def run_loop(p, dt, dt_ns, substeps, c, g, kind, tp, wp, n_steps, s0, div_angle,
 
 def run(scenario, vehicle, plant_opts, ctrl_params, x0=None):
     """
-    Run a scenario in-process.
+    Run a scenario in-process, set up by quad_bsmc.run_setup.arrays().
 
     :param scenario: quad_sim.scenarios.Scenario (its mass, law, tau_m, odom_noise and
         odom_delay apply; the noise generator is seeded with odom_noise.seed at the start)
@@ -102,30 +102,17 @@ def run(scenario, vehicle, plant_opts, ctrl_params, x0=None):
     :param ctrl_params: dict of controller parameters (law and vehicle.* are overridden)
     :return: quad_bsmc.record.Record (vehicle: the run's, with the scenario's mass and tau_m)
     """
-    veh = dict(vehicle)
-    veh['vehicle.mass'] = scenario.mass
-    veh['vehicle.tau_m'] = scenario.tau_m
-    vp = qm.VehicleParams(**{k.split('.', 1)[1]: v for k, v in veh.items()})
-    p = vp.pack(plant_opts['plant.model'], plant_opts['plant.dt'] / plant_opts['plant.substeps'])
-    dt = plant_opts['plant.dt']
-    dt_ns = int(round(dt * 1e9))
-    cp = dict(ctrl_params)
-    cp.update(veh)
-    cp['law'] = scenario.law
-    ctrl = Controller(cp, dt)
-    kind, tp = scenario.trajectory_arrays()
-    wp = scenario.wind_arrays()
-    std, n_delay, seed = sensors.sensor_config(scenario.odom_noise, scenario.odom_delay, dt)
-    dbuf = sensors.delay_buffer(n_delay)
-    if sensors.noisy(std):
-        sensors.seed(seed)
-    n = int(round(scenario.duration / dt))
+    su = arrays(scenario, vehicle, plant_opts, ctrl_params, x0)
+    if sensors.noisy(su.std):
+        sensors.seed(su.seed)
+    n = su.n_steps
     logs = (np.zeros(n), np.zeros((n, 12)), np.zeros((n, 12)), np.zeros((n, cc.N_OUT)),
             np.zeros((n, 4)), np.zeros((n, 6)), np.zeros((n, 12)))
-    done = run_loop_sensed(p, dt, dt_ns, plant_opts['plant.substeps'], ctrl.c, ctrl.g, kind,
-                           tp, wp, n, qm.initial_state(x0), plant_opts['plant.diverge_angle'],
-                           plant_opts['plant.diverge_position'], std, dbuf, *logs)
+    done = run_loop_sensed(su.p, su.dt, su.dt_ns, su.substeps, su.c, su.g, su.kind, su.tp,
+                           su.wp, n, su.s0, su.div_angle, su.div_pos, su.std,
+                           sensors.delay_buffer(su.n_delay), *logs)
     t, meas, ref, out, w, d, truth = (a[:done] for a in logs)
     return Record(t=t, meas=meas, ref=ref, att_ref=out[:, [cc.O_PHID, cc.O_THETAD]], out=out,
-                  rotor_speeds=w, dt=dt, vehicle=veh, truth=truth, disturbance=d,
-                  diverged=done < n, diverged_at=step_time(done, dt_ns) if done < n else None)
+                  rotor_speeds=w, dt=su.dt, vehicle=su.vehicle, truth=truth, disturbance=d,
+                  diverged=done < n,
+                  diverged_at=step_time(done, su.dt_ns) if done < n else None)

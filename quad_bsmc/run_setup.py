@@ -1,13 +1,124 @@
 """
-One run set up for the graph: a scenario and the controller's parameters turned into every
-node's parameters (plant_sim, bsmc_controller, trajectory_generator), as quad_bringup and the
-suite's graph runs give them to quad_sim.graph.run_graph.
+The one set-up of a run: a scenario applied to the vehicle and controller parameters
+(scenario_vehicle, scenario_controller), then turned either into the kernels' arrays
+(arrays(): closed_loop.run, the batch evaluator, the benchmarks) or into every node's
+parameters (node_params(): plant_sim, bsmc_controller, trajectory_generator, as quad_bringup and
+the suite's graph runs give them to quad_sim.graph.run_graph). What the scenario sets (mass,
+tau_m, law, trajectory, wind, odometry sensor model) is applied here and nowhere else.
 """
 
-from quad_bsmc.controllers import check_consistency, CONTROLLER_SPECS, default_params
+from dataclasses import dataclass
+
+import numpy as np
+
+from quad_bsmc.controllers import check_consistency, Controller, CONTROLLER_SPECS, default_params
+from quad_sim import model as qm
+from quad_sim import sensors
 from quad_sim.config import ConfigError, defaults, PLANT_SPECS, validate, VEHICLE_SPECS
+from quad_sim.trajectories import N_TRAJ_PARAMS
 
 WAIT_SUBSCRIBERS = 2  # odom subscribers plant_sim waits for: the controller and the recorder
+
+
+def scenario_vehicle(scn, vehicle):
+    """Return a copy of the 'vehicle.*' parameters with the scenario's mass [kg] and motor
+    time constant tau_m [s]."""
+    veh = dict(vehicle)
+    veh['vehicle.mass'] = scn.mass
+    veh['vehicle.tau_m'] = scn.tau_m
+    return veh
+
+
+def scenario_controller(scn, ctrl_params, veh):
+    """Return a copy of the controller parameters with the run's vehicle (scenario_vehicle())
+    and the scenario's law."""
+    cp = dict(ctrl_params)
+    cp.update(veh)
+    cp['law'] = scn.law
+    return cp
+
+
+@dataclass
+class RunSetup:
+    """
+    The kernels' arrays of one in-process run (arrays()).
+
+    :param p: packed vehicle constants (N_P,)
+    :param c: packed controller constants (N_C,)
+    :param g: the controller's gain array (laws.GAIN_SHAPE)
+    :param law: control law name of the run
+    :param kind: trajectory kind id
+    :param tp: trajectory parameters (N_TRAJ_PARAMS,), zero padded
+    :param wp: packed wind parameters (N_WIND,)
+    :param n_steps: steps of the run
+    :param dt: step [s]
+    :param dt_ns: step [ns] (quad_sim.frames.step_time)
+    :param substeps: RK4 substeps per step
+    :param div_angle: divergence roll/pitch limit [rad]
+    :param div_pos: divergence position limit [m]
+    :param s0: initial extended state (N_EXT,)
+    :param vehicle: the run's 'vehicle.*' parameters (scenario_vehicle())
+    :param std: odometry noise standard deviations (12,), quad_sim.sensors.sensor_config
+    :param n_delay: odometry transport delay [steps]
+    :param seed: seed of the odometry noise generator
+    """
+
+    p: np.ndarray
+    c: np.ndarray
+    g: np.ndarray
+    law: str
+    kind: int
+    tp: np.ndarray
+    wp: np.ndarray
+    n_steps: int
+    dt: float
+    dt_ns: int
+    substeps: int
+    div_angle: float
+    div_pos: float
+    s0: np.ndarray
+    vehicle: dict
+    std: np.ndarray
+    n_delay: int
+    seed: int
+
+    @property
+    def sensed(self):
+        """True if the odometry is noisy or delayed (the batch evaluator has neither)."""
+        return bool(sensors.noisy(self.std)) or self.n_delay > 0
+
+
+def arrays(scn, vehicle, plant_opts, ctrl_params, x0=None, duration=None):
+    """
+    Return the RunSetup of scenario scn: its mass, tau_m, law, trajectory, wind and odometry
+    sensor model applied.
+
+    :param vehicle: dict of 'vehicle.*' parameters
+    :param plant_opts: dict of 'plant.*' parameters
+    :param ctrl_params: dict of controller parameters (law and vehicle.* are overridden)
+    :param x0: optional initial rigid-body state (12,)
+    :param duration: simulated time [s] overriding the scenario's
+    :raises ConfigError: invalid controller parameters
+    :raises ValueError: an invalid sensor model (quad_sim.sensors.sensor_config)
+    """
+    veh = scenario_vehicle(scn, vehicle)
+    vp = qm.VehicleParams(**{k.split('.', 1)[1]: v for k, v in veh.items()})
+    dt = float(plant_opts['plant.dt'])
+    substeps = int(plant_opts['plant.substeps'])
+    ctrl = Controller(scenario_controller(scn, ctrl_params, veh), dt)
+    kind, tp = scn.trajectory_arrays()
+    tpad = np.zeros(N_TRAJ_PARAMS)
+    tpad[:len(tp)] = tp
+    std, n_delay, seed = sensors.sensor_config(scn.odom_noise, scn.odom_delay, dt)
+    dur = scn.duration if duration is None else duration
+    return RunSetup(p=vp.pack(plant_opts['plant.model'], plant_opts['plant.dt'] / substeps),
+                    c=ctrl.c, g=ctrl.g, law=scn.law, kind=int(kind), tp=tpad,
+                    wp=scn.wind_arrays(), n_steps=int(round(dur / dt)), dt=dt,
+                    dt_ns=int(round(dt * 1e9)), substeps=substeps,
+                    div_angle=float(plant_opts['plant.diverge_angle']),
+                    div_pos=float(plant_opts['plant.diverge_position']),
+                    s0=qm.initial_state(x0), vehicle=veh, std=std, n_delay=int(n_delay),
+                    seed=seed)
 
 
 def run_of(scn, params):
@@ -29,13 +140,9 @@ def node_params(scn, overrides=None, source='', law=None, lockstep=True, realtim
     :param command_timeout: lockstep: wall seconds without a command before the run stops
     :raises ConfigError: one line naming the source, the key and the problem
     """
-    veh = defaults(VEHICLE_SPECS, ('vehicle.yaml',), ('plant_sim',))
-    veh['vehicle.mass'] = scn.mass
-    veh['vehicle.tau_m'] = scn.tau_m
+    veh = scenario_vehicle(scn, defaults(VEHICLE_SPECS, ('vehicle.yaml',), ('plant_sim',)))
     plant = defaults(PLANT_SPECS, ('vehicle.yaml',), ('plant_sim',))
-    ctrl = default_params()
-    ctrl.update(veh)
-    ctrl['law'] = scn.law
+    ctrl = scenario_controller(scn, default_params(), veh)
     if overrides:
         ctrl.update(validate(CONTROLLER_SPECS, overrides, source or 'controller overrides',
                              require_all=False))

@@ -30,8 +30,8 @@ import numpy as np
 
 from quad_bsmc import closed_loop
 from quad_bsmc import control_core as cc
-from quad_bsmc.controllers import Controller, default_params
-from quad_sim import model as qm
+from quad_bsmc.controllers import default_params
+from quad_bsmc.run_setup import arrays
 from quad_sim.config import defaults, PLANT_SPECS, VEHICLE_SPECS
 from quad_sim.scenarios import get_scenario
 
@@ -42,28 +42,18 @@ _RTF = re.compile(r'done: (\d+) steps \(([\d.]+) s simulated\) in ([\d.]+) s wal
 
 def core_inputs(scenario):
     """
-    Return (run_loop arguments, dt) of a scenario as closed_loop.run builds them (ideal
-    odometry), with fresh log arrays.
+    Return (run_loop arguments, dt) of a scenario as closed_loop.run sets it up
+    (quad_bsmc.run_setup.arrays(), ideal odometry), with fresh log arrays.
     """
     veh = defaults(VEHICLE_SPECS, ('vehicle.yaml',), ('plant_sim',))
     pl = defaults(PLANT_SPECS, ('vehicle.yaml',), ('plant_sim',))
-    veh['vehicle.mass'] = scenario.mass
-    veh['vehicle.tau_m'] = scenario.tau_m
-    vp = qm.VehicleParams(**{k.split('.', 1)[1]: v for k, v in veh.items()})
-    p = vp.pack(pl['plant.model'], pl['plant.dt'] / pl['plant.substeps'])
-    dt = pl['plant.dt']
-    cp = default_params()
-    cp.update(veh)
-    cp['law'] = scenario.law
-    ctrl = Controller(cp, dt)
-    kind, tp = scenario.trajectory_arrays()
-    wp = scenario.wind_arrays()
-    n = int(round(scenario.duration / dt))
+    su = arrays(scenario, veh, pl, default_params())
+    n = su.n_steps
     logs = (np.zeros(n), np.zeros((n, 12)), np.zeros((n, 12)), np.zeros((n, cc.N_OUT)),
             np.zeros((n, 4)), np.zeros((n, 6)))
-    args = (p, dt, int(round(dt * 1e9)), pl['plant.substeps'], ctrl.c, ctrl.g, kind, tp, wp,
-            n, qm.initial_state(), pl['plant.diverge_angle'], pl['plant.diverge_position'])
-    return args + logs, dt
+    args = (su.p, su.dt, su.dt_ns, su.substeps, su.c, su.g, su.kind, su.tp, su.wp, n, su.s0,
+            su.div_angle, su.div_pos)
+    return args + logs, su.dt
 
 
 def bench_core(repeat):

@@ -7,13 +7,22 @@ Inputs are per-step arrays (step k at t[k], period dt):
     meas (N, 12) measured state, ref (N, 12) reference, att_ref (N, 2) raw desired roll and
     pitch [rad], u_applied (N, 4) applied U1 [N], U2..U4 [N m], rotor_speeds (N, 4) [rad/s],
     saturated (N,) flags.
+
+METRICS (below) is the registry: one Metric entry per key of the metrics dict, with its unit,
+definition and how the tables show it. compute(), from_log() and extended() build their dicts
+from it in its order; quad_bsmc.metrics_table prints the entries marked shown; the tests are
+parametrised over it. A new metric is its function here plus one entry (docs/EXTENDING.md).
 """
 
 import math
+from dataclasses import dataclass
+from functools import cached_property
+from typing import Callable
 
 import numpy as np
 
 AXES = ('x', 'y', 'z', 'phi', 'theta', 'psi')
+INPUTS = ('u1', 'u2', 'u3', 'u4')
 CHATTER_T0 = 5.0      # [s] window start of the chattering index, docs/MODEL.md 6
 HFR_CUTOFF = 5.0      # [Hz] docs/MODEL.md 6
 BOUND_T0 = 5.0        # [s] 'bounded' is judged after take-off (docs/MODEL.md 6 window start)
@@ -109,34 +118,6 @@ def step_metrics(t, y, y0, yf):
     return {'rise_time': rise, 'settling_time': settle, 'overshoot': over}
 
 
-def compute(t, meas, ref, att_ref, u_applied, rotor_speeds, saturated, dt, scales,
-            diverged=False, step_axes=()):
-    """
-    Return the metrics dict (docs/INTERFACES.md quad_analyze --json keys).
-
-    :param scales: chattering normalisation (S1..S4), see chattering_scales()
-    :param step_axes: indices (0 x, 1 y, 2 z) for which to report step metrics
-    """
-    e = tracking_errors(meas, ref, att_ref)
-    iae, ise, itae = integral_errors(t, e, dt)
-    ci, tv, hfr = chattering(t, u_applied, dt, scales)
-    res = {
-        'iae': iae, 'ise': ise, 'itae': itae,
-        'chattering_index': ci,
-        'tv': dict(zip(('u1', 'u2', 'u3', 'u4'), tv)),
-        'hfr': dict(zip(('u1', 'u2', 'u3', 'u4'), hfr)),
-        'saturation_fraction': float(np.mean(saturated)) if len(saturated) else 0.0,
-        'max_rotor_speed': float(np.max(rotor_speeds)) if len(rotor_speeds) else 0.0,
-        'duration_s': float(len(t) * dt),
-        'dt': float(dt),
-        'diverged': bool(diverged),
-    }
-    if step_axes:
-        res['step'] = {AXES[i]: step_metrics(t, meas[:, i], meas[0, i], ref[-1, i])
-                       for i in step_axes}
-    return res
-
-
 def chattering_scales(mass, g, arm, k, b, omega_max):
     """Return (S1, S2, S3, S4) = (m g, l k w_max^2, l k w_max^2, 2 b w_max^2)."""
     w2 = omega_max * omega_max
@@ -148,18 +129,6 @@ def vehicle_scales(vehicle):
     return chattering_scales(vehicle['vehicle.mass'], vehicle['vehicle.g'],
                              vehicle['vehicle.arm_length'], vehicle['vehicle.k_thrust'],
                              vehicle['vehicle.b_drag'], vehicle['vehicle.omega_max'])
-
-
-def compute_on_vehicle(vehicle, t, state, ref, att_ref, rotor_speeds, saturated, dt, diverged,
-                       step_axes=()):
-    """
-    Return compute() of a run of the vehicle (dict of 'vehicle.*' parameters, mass the run's
-    mass): the applied U1..U4 are re-mixed from the rotor speeds [rad/s] (N, 4) and the
-    chattering is normalised by vehicle_scales().
-    """
-    return compute(t, state, ref, att_ref, remix(rotor_speeds, vehicle), rotor_speeds,
-                   saturated, dt, vehicle_scales(vehicle), diverged=diverged,
-                   step_axes=step_axes)
 
 
 def step_axes(ref):
@@ -178,71 +147,6 @@ def step_axes(ref):
     return tuple(i for i in range(3) if float(np.ptp(ref[:, i])) < 1e-9)
 
 
-def from_log(rec, vehicle=None):
-    """
-    Return the metrics of a run's quad_bsmc.record.Record (in-process or from a bag):
-    compute_on_vehicle() on the true state (rec.state), step metrics on step_axes(rec.ref),
-    and 'diverged_at' [s] when the time of divergence is known.
-
-    With odometry noise or delay, what the controller measured (rec.meas) is not where the
-    vehicle was: the errors are taken on rec.truth when the record has it.
-
-    :param vehicle: dict of 'vehicle.*' parameters (mass is the run's mass); default
-        rec.vehicle
-    """
-    res = compute_on_vehicle(rec.vehicle if vehicle is None else vehicle, rec.t, rec.state,
-                             rec.ref, rec.att_ref, rec.rotor_speeds, rec.saturated, rec.dt,
-                             rec.diverged, step_axes(rec.ref))
-    if rec.diverged_at is not None:
-        res['diverged_at'] = rec.diverged_at
-    return res
-
-
-def extended(rec):
-    """
-    Return from_log(rec) plus the measures the paper suite reports besides them.
-
-    Extras: rotor-speed TV (rotor_tv), sign changes per second of each sliding variable over
-    the chattering window (about 1/dt when the channel is in sliding mode with sample-rate
-    switching), the chattering index of the commanded inputs (re-mixed rotor commands;
-    differs from the applied ones with motor lag), yaw step metrics, the largest position
-    error after BOUND_T0 [m] and when it happened [s], the largest error in the second half of
-    the run [m], the largest tilt [rad], whether the rotor commands stayed finite and inside
-    [0, omega_max], and 'bounded' (see bounded()).
-    """
-    v = rec.vehicle
-    scales = vehicle_scales(v)
-    m = from_log(rec)
-    wmax = v['vehicle.omega_max']
-    m['rotor_tv'], m['rotor_tv_each'] = rotor_tv(rec.t, rec.rotor_speeds, rec.dt, wmax)
-    if len(rec.t):
-        m['yaw_step'] = step_metrics(rec.t, rec.state[:, 8], rec.state[0, 8], rec.ref[-1, 9])
-    else:
-        m['yaw_step'] = {'rise_time': None, 'settling_time': None, 'overshoot': None}
-    ci_cmd, _, _ = chattering(rec.t, remix(rec.rotor_cmd, v), rec.dt, scales)
-    m['chattering_index_cmd'] = ci_cmd
-    win = rec.t >= CHATTER_T0
-    tw = win.sum() * rec.dt
-    s = rec.sliding
-    m['s_sign_changes'] = {
-        a: float(np.count_nonzero(np.diff(np.sign(s[win, i])) != 0) / tw) if tw > 0
-        else float('nan') for i, a in enumerate(AXES)}
-    late = rec.t >= BOUND_T0
-    err = np.linalg.norm(rec.state[:, 0:3] - rec.ref[:, 0:3], axis=1)
-    m['max_pos_error_after_t0'] = float(err[late].max()) if late.any() else float('nan')
-    m['time_of_max_pos_error'] = float(rec.t[late][np.argmax(err[late])]) if late.any() \
-        else None
-    half = rec.t >= 0.5 * rec.t[-1] if len(rec.t) else late
-    m['max_pos_error_last_half'] = float(err[half].max()) if half.any() else float('nan')
-    m['max_tilt'] = float(np.abs(rec.state[:, 6:8]).max()) if len(rec.t) else float('nan')
-    cmd = rec.rotor_cmd
-    m['rotor_cmd_ok'] = bool(np.all(np.isfinite(cmd)) and np.all(cmd >= 0.0)
-                             and np.all(cmd <= wmax))
-    m['diverged_at'] = rec.diverged_at
-    m['bounded'] = bounded(m, rec.t[-1] if len(rec.t) else 0.0)
-    return m
-
-
 def bounded(m, t_end):
     """
     Return True if a run stayed bounded: no divergence, finite rotor commands inside
@@ -257,6 +161,240 @@ def bounded(m, t_end):
         return True
     e = m['max_pos_error_after_t0']
     return bool(math.isfinite(e) and e <= BOUND_POS)
+
+
+class Run:
+    """
+    The per-step arrays of one run (module docstring) and what several metrics share,
+    computed once.
+
+    :param scales: chattering normalisation (S1..S4), see chattering_scales()
+    :param step_axes: indices (0 x, 1 y, 2 z) for which to report step metrics
+    :param diverged_at: time of divergence [s] when known
+    :param rec: the run's quad_bsmc.record.Record (the extended metrics read it), or None
+    :param vehicle: dict of 'vehicle.*' parameters (the extended metrics read it), or None
+    """
+
+    def __init__(self, t, state, ref, att_ref, u_applied, rotor_speeds, saturated, dt, scales,
+                 diverged=False, step_axes=(), diverged_at=None, rec=None, vehicle=None):
+        """Keep the arrays."""
+        self.t, self.state, self.ref, self.att_ref = t, state, ref, att_ref
+        self.u_applied, self.rotor_speeds, self.saturated = u_applied, rotor_speeds, saturated
+        self.dt, self.scales, self.diverged, self.step_axes = dt, scales, diverged, step_axes
+        self.diverged_at, self.rec, self.vehicle = diverged_at, rec, vehicle
+
+    @classmethod
+    def of_record(cls, rec, vehicle=None):
+        """
+        Return the Run of a quad_bsmc.record.Record: the true state (rec.state), the applied
+        U1..U4 re-mixed from the rotor speeds, the chattering normalised by vehicle_scales(),
+        step metrics on step_axes(rec.ref).
+
+        :param vehicle: dict of 'vehicle.*' parameters (mass is the run's); default rec.vehicle
+        """
+        v = rec.vehicle if vehicle is None else vehicle
+        return cls(rec.t, rec.state, rec.ref, rec.att_ref, remix(rec.rotor_speeds, v),
+                   rec.rotor_speeds, rec.saturated, rec.dt, vehicle_scales(v), rec.diverged,
+                   step_axes(rec.ref), rec.diverged_at, rec, v)
+
+    @cached_property
+    def integrals(self):
+        """(iae, ise, itae) of integral_errors()."""
+        return integral_errors(self.t, tracking_errors(self.state, self.ref, self.att_ref),
+                               self.dt)
+
+    @cached_property
+    def chatter(self):
+        """(ci, tv, hfr) of chattering() on the applied inputs."""
+        return chattering(self.t, self.u_applied, self.dt, self.scales)
+
+    @cached_property
+    def rotor_tv(self):
+        """(mean, per rotor) of rotor_tv() [1/s]."""
+        return rotor_tv(self.t, self.rotor_speeds, self.dt, self.vehicle['vehicle.omega_max'])
+
+    @cached_property
+    def pos_error(self):
+        """‖p - p_d‖ [m] at every step (N,)."""
+        return np.linalg.norm(self.state[:, 0:3] - self.ref[:, 0:3], axis=1)
+
+    @cached_property
+    def late(self):
+        """Steps with t >= BOUND_T0 (N,) bool."""
+        return self.t >= BOUND_T0
+
+
+def _sign_changes(r):
+    win = r.t >= CHATTER_T0
+    tw = win.sum() * r.dt
+    s = r.rec.sliding
+    return {a: float(np.count_nonzero(np.diff(np.sign(s[win, i])) != 0) / tw) if tw > 0
+            else float('nan') for i, a in enumerate(AXES)}
+
+
+def _yaw_step(r):
+    if not len(r.t):
+        return {'rise_time': None, 'settling_time': None, 'overshoot': None}
+    return step_metrics(r.t, r.state[:, 8], r.state[0, 8], r.ref[-1, 9])
+
+
+def _last_half(r):
+    half = r.t >= 0.5 * r.t[-1] if len(r.t) else r.late
+    return float(r.pos_error[half].max()) if half.any() else float('nan')
+
+
+def _rotor_cmd_ok(r):
+    cmd = r.rec.rotor_cmd
+    return bool(np.all(np.isfinite(cmd)) and np.all(cmd >= 0.0)
+                and np.all(cmd <= r.vehicle['vehicle.omega_max']))
+
+
+@dataclass(frozen=True)
+class Metric:
+    """
+    One key of the metrics dict (docs/INTERFACES.md, quad_analyze --json; results.json).
+
+    :param key: its key
+    :param unit: SI unit ('-' dimensionless)
+    :param definition: what it is, with its docs/MODEL.md section
+    :param value: value(run, m) -> the value; run is a Run, m the dict of the entries before
+        it (a metric may read an earlier one)
+    :param parts: keys of a dict value (per axis, per input); () otherwise
+    :param extended: computed only by extended() (the suite's measures; needs run.rec)
+    :param when: when(run, extended) -> False where the key is left out; None: always there
+    :param shown: shown in quad_bringup's and quad_analyze's tables and compared A/B
+    :param decimals: decimals of the shown number (quad_bsmc.metrics_table.fmt)
+    :param error: an error metric: meaningless (shown as 'diverged') for a diverged run
+    """
+
+    key: str
+    unit: str
+    definition: str
+    value: Callable
+    parts: tuple = ()
+    extended: bool = False
+    when: Callable = None
+    shown: bool = False
+    decimals: int = 4
+    error: bool = False
+
+
+_TOTAL = AXES + ('total',)
+_STEP_UNIT = 'rise_time, settling_time [s], overshoot [-]'
+METRICS = (
+    Metric('iae', 'm s (x, y, z), rad s (phi, theta, psi)',
+           'integral of |e| per axis, total = plain sum of the six (docs/MODEL.md 4.2)',
+           lambda r, m: r.integrals[0], _TOTAL, shown=True, error=True),
+    Metric('ise', 'm^2 s (x, y, z), rad^2 s (phi, theta, psi)',
+           'integral of e^2 per axis, total = plain sum (docs/MODEL.md 4.2)',
+           lambda r, m: r.integrals[1], _TOTAL, shown=True, error=True),
+    Metric('itae', 'm s^2 (x, y, z), rad s^2 (phi, theta, psi)',
+           'integral of t |e| per axis, total = plain sum (docs/MODEL.md 4.2)',
+           lambda r, m: r.integrals[2], _TOTAL, shown=True, error=True),
+    Metric('chattering_index', '1/s', 'CI: mean normalised total-variation rate of the applied '
+           'U1..U4 over t >= CHATTER_T0 (docs/MODEL.md 6); NaN with fewer than 4 steps there',
+           lambda r, m: r.chatter[0], shown=True, error=True),
+    Metric('tv', '1/s', 'normalised total-variation rate of each applied input over '
+           't >= CHATTER_T0 (docs/MODEL.md 6)',
+           lambda r, m: dict(zip(INPUTS, r.chatter[1])), INPUTS),
+    Metric('hfr', '-', 'share of each applied input\'s power above HFR_CUTOFF over '
+           't >= CHATTER_T0 (docs/MODEL.md 6)',
+           lambda r, m: dict(zip(INPUTS, r.chatter[2])), INPUTS),
+    Metric('saturation_fraction', '-', 'share of the steps in which the allocation saturated '
+           '(docs/MODEL.md 1.6)',
+           lambda r, m: float(np.mean(r.saturated)) if len(r.saturated) else 0.0,
+           shown=True, error=True),
+    Metric('max_rotor_speed', 'rad/s', 'largest applied rotor speed',
+           lambda r, m: float(np.max(r.rotor_speeds)) if len(r.rotor_speeds) else 0.0,
+           shown=True, decimals=1),
+    Metric('duration_s', 's', 'steps flown x dt', lambda r, m: float(len(r.t) * r.dt),
+           shown=True, decimals=3),
+    Metric('dt', 's', 'control and plant step', lambda r, m: float(r.dt)),
+    Metric('diverged', '-', 'the run left the flight envelope (docs/MODEL.md 2.8)',
+           lambda r, m: bool(r.diverged)),
+    Metric('step', _STEP_UNIT, 'step_metrics() of the axes of step_axes() (docs/MODEL.md 5)',
+           lambda r, m: {AXES[i]: step_metrics(r.t, r.state[:, i], r.state[0, i],
+                                               r.ref[-1, i]) for i in r.step_axes},
+           when=lambda r, ext: bool(r.step_axes)),
+    Metric('diverged_at', 's', 'time of divergence (None: not diverged or not known)',
+           lambda r, m: r.diverged_at, when=lambda r, ext: ext or r.diverged_at is not None),
+    Metric('rotor_tv', '1/s', 'rotor_tv(): mean normalised total-variation rate of the rotor '
+           'speeds over t >= CHATTER_T0 (docs/MODEL.md 6)', lambda r, m: r.rotor_tv[0],
+           extended=True),
+    Metric('rotor_tv_each', '1/s', 'rotor_tv() of each rotor (list of 4)',
+           lambda r, m: r.rotor_tv[1], extended=True),
+    Metric('yaw_step', _STEP_UNIT, 'step_metrics() of the yaw angle', lambda r, m: _yaw_step(r),
+           extended=True),
+    Metric('chattering_index_cmd', '1/s', 'chattering index of the commanded inputs (re-mixed '
+           'rotor commands; differs from the applied ones with motor lag)',
+           lambda r, m: chattering(r.t, remix(r.rec.rotor_cmd, r.vehicle), r.dt,
+                                   r.scales)[0], extended=True),
+    Metric('s_sign_changes', '1/s', 'sign changes per second of each sliding variable over '
+           't >= CHATTER_T0 (about 1/dt in sliding mode with sample-rate switching)',
+           lambda r, m: _sign_changes(r), AXES, extended=True),
+    Metric('max_pos_error_after_t0', 'm', 'largest ‖p - p_d‖ for t >= BOUND_T0',
+           lambda r, m: float(r.pos_error[r.late].max()) if r.late.any() else float('nan'),
+           extended=True),
+    Metric('time_of_max_pos_error', 's', 'when max_pos_error_after_t0 happened',
+           lambda r, m: float(r.t[r.late][np.argmax(r.pos_error[r.late])]) if r.late.any()
+           else None, extended=True),
+    Metric('max_pos_error_last_half', 'm', 'largest ‖p - p_d‖ in the second half of the run',
+           lambda r, m: _last_half(r), extended=True),
+    Metric('max_tilt', 'rad', 'largest |roll| or |pitch|',
+           lambda r, m: float(np.abs(r.state[:, 6:8]).max()) if len(r.t) else float('nan'),
+           extended=True),
+    Metric('rotor_cmd_ok', '-', 'the rotor commands stayed finite and inside [0, omega_max]',
+           lambda r, m: _rotor_cmd_ok(r), extended=True),
+    Metric('bounded', '-', 'bounded(): no divergence, rotor commands ok, ‖p - p_d‖ <= '
+           'BOUND_POS for t >= BOUND_T0',
+           lambda r, m: bounded(m, r.t[-1] if len(r.t) else 0.0), extended=True),
+)
+BY_KEY = {x.key: x for x in METRICS}
+
+
+def evaluate(run, extended=False):
+    """Return the metrics dict of a Run: every METRICS entry in order (the extended ones only
+    if extended), each where its when() allows."""
+    m = {}
+    for x in METRICS:
+        if (x.extended and not extended) or (x.when is not None and not x.when(run, extended)):
+            continue
+        m[x.key] = x.value(run, m)
+    return m
+
+
+def compute(t, meas, ref, att_ref, u_applied, rotor_speeds, saturated, dt, scales,
+            diverged=False, step_axes=()):
+    """
+    Return the metrics dict of per-step arrays (docs/INTERFACES.md quad_analyze --json keys):
+    the METRICS entries that are not extended.
+
+    :param scales: chattering normalisation (S1..S4), see chattering_scales()
+    :param step_axes: indices (0 x, 1 y, 2 z) for which to report step metrics
+    """
+    return evaluate(Run(t, meas, ref, att_ref, u_applied, rotor_speeds, saturated, dt, scales,
+                        diverged, step_axes))
+
+
+def from_log(rec, vehicle=None):
+    """
+    Return the metrics of a run's quad_bsmc.record.Record (in-process or from a bag):
+    compute() on Run.of_record(rec, vehicle) (the true state, re-mixed inputs, step metrics on
+    step_axes(rec.ref)), and 'diverged_at' [s] when the time of divergence is known.
+
+    With odometry noise or delay, what the controller measured (rec.meas) is not where the
+    vehicle was: the errors are taken on rec.truth when the record has it (rec.state).
+
+    :param vehicle: dict of 'vehicle.*' parameters (mass is the run's mass); default
+        rec.vehicle
+    """
+    return evaluate(Run.of_record(rec, vehicle))
+
+
+def extended(rec):
+    """Return from_log(rec) plus the METRICS entries marked extended (the measures the paper
+    suite reports besides them; 'diverged_at' always, None when not diverged)."""
+    return evaluate(Run.of_record(rec), extended=True)
 
 
 def _flat_numbers(m, prefix=''):

@@ -12,10 +12,8 @@ relative change); with more runs, a row per run and a column per field.
 import math
 from typing import Callable, NamedTuple
 
-from quad_bsmc.metrics import AXES, BOUND_T0, CHATTER_T0
+from quad_bsmc.metrics import BOUND_T0, CHATTER_T0, METRICS
 
-AXES_TOTAL = AXES + ('total',)
-ERROR_METRICS = ('iae', 'ise', 'itae', 'chattering_index', 'saturation_fraction')
 STEP_KEYS = ('rise_time', 'settling_time', 'overshoot')
 
 
@@ -84,15 +82,17 @@ class Field(NamedTuple):
 
 
 def detail_fields(ms):
-    """Return the fields of the per-run detail: IAE, ISE, ITAE per axis and total, chattering
-    index, saturation fraction, max rotor speed, duration, step metrics of the axes that have
-    them (in any of the metrics dicts ms)."""
-    out = [Field(f'{k}.{a}', f'{k}.{a}', error=True) for k in ('iae', 'ise', 'itae')
-           for a in AXES_TOTAL]
-    out += [Field('chattering_index', 'chattering_index', error=True),
-            Field('saturation_fraction', 'saturation_fraction', error=True),
-            Field('max_rotor_speed', 'max_rotor_speed', digits(1)),
-            Field('duration_s', 'duration_s', digits(3))]
+    """Return the fields of the per-run detail: every quad_bsmc.metrics.METRICS entry marked
+    shown (a dict one per part: IAE, ISE, ITAE per axis and total; chattering index,
+    saturation fraction, max rotor speed, duration), then the step metrics of the axes that
+    have them (in any of the metrics dicts ms)."""
+    out = []
+    for x in METRICS:
+        if not x.shown:
+            continue
+        show = digits(x.decimals)
+        out += ([Field(f'{x.key}.{p}', f'{x.key}.{p}', show, x.error) for p in x.parts]
+                or [Field(x.key, x.key, show, x.error)])
     axes = []
     for m in ms:
         axes += [a for a in (m.get('step') or {}) if a not in axes]

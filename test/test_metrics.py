@@ -214,3 +214,96 @@ def test_step_axes_see_a_ramp_of_one_micrometre():
     ref[:, 0] = 1.0
     ref[:, 1] = np.linspace(0.0, 1e-6, 1000)
     assert metrics.step_axes(ref) == (0, 2)
+
+
+# --- the registry: every entry of metrics.METRICS gets these at once ------------------------------
+
+def _record(n=8000, perfect=False):
+    """A Record of n steps: a hover at 1 m with constant rotor speeds (perfect: the state is the
+    reference, no saturation, constant inputs), or the same with errors, a saturated step and
+    rotor commands that move."""
+    from quad_bsmc import control_core as cc
+    from quad_bsmc.record import Record
+    from quad_sim.config import defaults, VEHICLE_SPECS
+    from quad_sim.model import hover_speed
+    veh = defaults(VEHICLE_SPECS, ('vehicle.yaml',), ('plant_sim',))
+    t = times(n * DT)
+    ref = np.zeros((n, 12))
+    ref[:, 2] = 1.0
+    meas = ref.copy()
+    w = np.full((n, 4), hover_speed(veh['vehicle.mass'], veh['vehicle.g'],
+                                    veh['vehicle.k_thrust']))
+    out = np.zeros((n, cc.N_OUT))
+    out[:, cc.O_W:cc.O_W + 4] = w
+    if not perfect:
+        rng = np.random.default_rng(3)
+        meas[:, 0:3] += 0.01 * rng.standard_normal((n, 3))
+        meas[:, 6:9] += 0.001 * rng.standard_normal((n, 3))
+        out[:, cc.O_S:cc.O_S + 6] = rng.standard_normal((n, 6))
+        out[n // 2, cc.O_SAT] = 1.0
+        w = w * (1.0 + 0.01 * np.sin(2 * np.pi * 20.0 * t))[:, None]
+        out[:, cc.O_W:cc.O_W + 4] = w
+    return Record(t=t, meas=meas, ref=ref, att_ref=meas[:, 6:8] if perfect else ref[:, 6:8],
+                  out=out, rotor_speeds=w, dt=DT, vehicle=veh)
+
+
+@pytest.fixture(scope='module')
+def extended_of():
+    return {'moving': metrics.extended(_record()), 'perfect': metrics.extended(_record(
+        perfect=True)), 'short': metrics.extended(_record(n=3))}
+
+
+@pytest.mark.parametrize('x', metrics.METRICS, ids=lambda x: x.key)
+def test_metric_has_its_declared_form_and_strict_json(x, extended_of):
+    """Every entry is in extended()'s dict (and in from_log()'s unless extended), a dict of
+    exactly its parts if it declares parts, and writes as strict JSON, also on a run too short
+    for its window."""
+    from quad_sim.cli import json_text
+    for name, m in extended_of.items():
+        if x.when is not None and not x.when(metrics.Run.of_record(_record(n=3)), True):
+            continue
+        assert x.key in m, (name, x.key)
+        if x.parts:
+            assert set(m[x.key]) == set(x.parts), (name, x.key)
+        json_text({x.key: m[x.key]})
+    base = metrics.from_log(_record())
+    assert (x.key in base) == (not x.extended and (x.when is None or x.key == 'step'))
+
+
+@pytest.mark.parametrize('x', [x for x in metrics.METRICS if x.error], ids=lambda x: x.key)
+def test_error_metric_is_zero_on_perfect_tracking_and_positive_otherwise(x, extended_of):
+    """An error metric is 0 where the state is the reference, inputs are constant and nothing
+    saturates, and positive on the run with errors, a saturated step and moving inputs."""
+    def parts(v):
+        return list(v.values()) if isinstance(v, dict) else [v]
+    assert all(v == 0.0 for v in parts(extended_of['perfect'][x.key])), x.key
+    assert all(v > 0.0 for v in parts(extended_of['moving'][x.key])), x.key
+
+
+@pytest.mark.parametrize('x', metrics.METRICS, ids=lambda x: x.key)
+def test_metric_is_documented_with_a_unit(x):
+    """docs/INTERFACES.md names every key of the metrics dict; each entry states a unit and a
+    definition."""
+    from pathlib import Path
+    doc = (Path(__file__).resolve().parents[1] / 'docs' / 'INTERFACES.md').read_text()
+    assert f'`{x.key}`' in doc, x.key
+    assert x.unit and x.definition
+
+
+@pytest.mark.parametrize('x', [x for x in metrics.METRICS if x.shown], ids=lambda x: x.key)
+def test_shown_metric_is_in_the_table_and_hidden_when_diverged(x, extended_of):
+    """A shown entry has its row(s) in the one table; an error metric reads 'diverged' for a
+    diverged run."""
+    from quad_bsmc.metrics_table import table
+    m = metrics.from_log(_record())
+    heads = [f'{x.key}.{p}' for p in x.parts] or [x.key]
+    lines = table([('', m)]).splitlines()
+    for h in heads:
+        row = [ln for ln in lines if ln.split()[:1] == [h]]
+        assert len(row) == 1, h
+    bad = table([('', dict(m, diverged=True))]).splitlines()
+    for h in heads:
+        row = [ln for ln in bad if ln.split()[:1] == [h]][0]
+        assert row.split()[-1] == ('diverged' if x.error else row.split()[-1])
+        if x.error:
+            assert row.split()[1] == 'diverged'

@@ -537,9 +537,13 @@ def test_recorder_sigkill_loses_at_most_about_one_second(tmp_path):
         report('recorder SIGKILL', exit=rc, stop_wall_s=round(t_stop, 2),
                last_step_in_bag_s=round(t_last, 3), plant_stopped_s=t_plant,
                lost_s=round(lost, 3))
-        # the complete chunks seen before the kill are all there (a step also needs the
-        # controller's topics, which reach the recorder a few steps after the odometry)
-        assert t_last >= (seen - 1) * DT - 0.1
+        # the complete chunks seen before the kill are all there: every /odom message of them,
+        # counted by rosbags. (Not load_run's last step: a step also needs the controller's
+        # topics, which on a loaded machine reach the recorder hundreds of steps after the
+        # odometry, when a reliable writer resends them: 608 steps once, measured; the killed
+        # recorder never had those.)
+        assert rosbags_counts(run.bag)[0]['/odom'] >= seen
+        assert 0.0 < t_last <= t_plant
         # lost: one chunk [s], plus what the plant flew while bringup reacted (t_stop wall
         # seconds) and, on a loaded machine, the samples a full shared-memory port dropped,
         # which reach the recorder only at their writer's next heartbeat (RESEND_S)

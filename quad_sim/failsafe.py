@@ -1,7 +1,7 @@
 """
 The real-time plant's command watchdog (docs/MODEL.md Appendix A), without ROS or a clock of
 its own: the caller passes the wall time [s] of every event, so the timing is tested on an
-injected clock (test/test_failsafe.py) and plant_sim only wires it.
+injected clock (test/sim/test_failsafe.py) and plant_sim only wires it.
 
 Phases: NOMINAL flies the latest fresh command; HOLD, once the latest command is older than
 `stale` [s] of wall time, puts the hover speed on every rotor (no torque: holding a

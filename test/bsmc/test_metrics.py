@@ -285,7 +285,7 @@ def test_metric_is_documented_with_a_unit(x):
     """docs/INTERFACES.md names every key of the metrics dict; each entry states a unit and a
     definition."""
     from pathlib import Path
-    doc = (Path(__file__).resolve().parents[1] / 'docs' / 'INTERFACES.md').read_text()
+    doc = (Path(__file__).resolve().parents[2] / 'docs' / 'INTERFACES.md').read_text()
     assert f'`{x.key}`' in doc, x.key
     assert x.unit and x.definition
 

@@ -30,7 +30,7 @@ from quad_sim.bag import type_description_hash
 from quad_sim.bag import write_metadata
 import yaml
 
-REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+REPO = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 MS = 1_000_000
 SEC = 1_000_000_000
 

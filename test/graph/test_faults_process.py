@@ -32,7 +32,7 @@ from quad_sim.config import config_dir, defaults, PLANT_SPECS
 
 pytestmark = pytest.mark.timeout(240)
 
-REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+REPO = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 BRINGUP = os.path.join(os.path.dirname(sys.executable), 'quad_bringup')
 SHM = '/dev/shm'
 DT = defaults(PLANT_SPECS, ('vehicle.yaml',), ('plant_sim',))['plant.dt']  # [s]

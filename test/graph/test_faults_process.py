@@ -133,6 +133,18 @@ def dds_files_used_by(pids):
     return {n for n in used if is_dds_file(n)}
 
 
+def file_ids(names):
+    """Return {name: inode} of those Fast DDS files in /dev/shm that exist: a file another run
+    made under a name ours gave back is another file (another inode), not ours."""
+    out = {}
+    for n in names:
+        try:
+            out[n] = os.stat(os.path.join(SHM, n)).st_ino
+        except OSError:
+            pass
+    return out
+
+
 def all_pids():
     """Return every pid on the machine."""
     return [int(d) for d in os.listdir('/proc') if d.isdigit()]
@@ -146,7 +158,7 @@ class Run:
         self.dom = dom
         self.marker = str(tmp_path)
         self.bag = os.path.join(str(tmp_path), 'run')
-        self.shm_before = dds_files()
+        self.shm_before = file_ids(dds_files())
         self.env = dict(os.environ if env is None else env)
         self.env.update(ROS_DOMAIN_ID=str(dom), ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST',
                         PYTHONUNBUFFERED='1')
@@ -159,6 +171,7 @@ class Run:
         self.out, self.err = [], []
         self.kids = {}
         self.shm_used = set()
+        self.shm_ids = {}         # name -> inode of the files this run was seen using
         self._pumps = [threading.Thread(target=self._pump, args=(s, dst), daemon=True)
                        for s, dst in ((self.p.stdout, self.out), (self.p.stderr, self.err))]
         for th in self._pumps:
@@ -174,7 +187,9 @@ class Run:
         for pid, cmd in children_of(self.p.pid).items():
             if self.marker in cmd:
                 self.kids[pid] = cmd
-        self.shm_used |= dds_files_used_by([p for p in self.kids if alive(p)])
+        used = dds_files_used_by([p for p in self.kids if alive(p)])
+        self.shm_ids.update(file_ids(used - self.shm_used))
+        self.shm_used |= used
 
     def node_pid(self, module):
         """Return the pid of the node process running the given module."""
@@ -237,8 +252,12 @@ class Run:
     def leaked_shm(self):
         """Return the Fast DDS files the run used that it created and left unused (a port's
         lock file and semaphore are in use while the port is: other runs on the machine may
-        have taken a port number ours gave back)."""
-        mine = (self.shm_used - self.shm_before) & dds_files()
+        have taken a port number ours gave back, and a file made under that name since then is
+        theirs, not ours: files are told apart by inode; a failure in proof run 2 at 1230803
+        was another run's fastrtps_port7001)."""
+        now = file_ids(dds_files())
+        mine = {n for n, ino in self.shm_ids.items()
+                if now.get(n) == ino and self.shm_before.get(n) != ino}
         used = dds_files_used_by(all_pids())
         used |= {f'{n}_el' for n in used} | {f'sem.{n}_mutex' for n in used}
         return sorted(mine - used)

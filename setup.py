@@ -23,10 +23,10 @@ setup(
     license='Apache-2.0',
     entry_points={
         'console_scripts': [
-            'plant_sim = quad_sim.nodes.plant:main',
-            'bsmc_controller = quad_bsmc.nodes.controller:main',
-            'trajectory_generator = quad_sim.nodes.trajectory:main',
-            'bag_recorder = quad_sim.nodes.recorder:main',
+            'plant_sim = quad_sim.nodes.launch:plant_sim',
+            'bsmc_controller = quad_bsmc.nodes.launch:bsmc_controller',
+            'trajectory_generator = quad_sim.nodes.launch:trajectory_generator',
+            'bag_recorder = quad_sim.nodes.launch:bag_recorder',
             'quad_bringup = quad_bsmc.apps.bringup:main',
             'quad_tune = quad_bsmc.apps.tune:main',
             'quad_param = quad_sim.apps.param:main',

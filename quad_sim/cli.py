@@ -6,6 +6,7 @@ plant_sim also 3 a peer went silent (lockstep timeout) and 4 the vehicle diverge
 """
 
 import argparse
+import collections
 import signal
 
 EXIT_OK, EXIT_FAIL, EXIT_USAGE = 0, 1, 2
@@ -83,3 +84,110 @@ def without_path(path, why):
 def about(path, why):
     """Return the one line 'PATH: WHY', naming the path once."""
     return f'{path}: {without_path(path, why)}'
+
+
+# -- --help of the nodes: generated from the specs and topics a node declares (no rclpy) ---
+HELP_FLAGS = ('-h', '--help')
+
+
+def help_requested(args=None):
+    """Return True if the command line (args as rclpy.init takes them, program name first;
+    None: sys.argv) asks for --help before any --ros-args."""
+    import sys
+    ours, _ = split_ros_args(sys.argv if args is None else args)
+    return any(a in HELP_FLAGS for a in ours[1:])
+
+
+# One topic of a node: name (relative unless it starts with /), 'pkg/msg/Type', the name of
+# its QoS profile in quad_sim.ros_common (DATA, LATCHED), 'publishes' or 'subscribes', and
+# what it carries (units).
+Topic = collections.namedtuple('Topic', 'name type qos direction content')
+
+
+def spec_type(spec):
+    """Return the ROS type of a ParamSpec as a user reads it: double, integer, bool, string,
+    double[3]."""
+    return {'float': 'double', 'int': 'integer', 'bool': 'bool', 'str': 'string',
+            'floats': f'double[{spec.size}]'}[spec.kind]
+
+
+def spec_range(spec):
+    """Return the allowed values of a ParamSpec: [lo, hi], >= lo, the choices, true|false."""
+    import math
+    if spec.kind == 'bool':
+        return 'true|false'
+    if spec.kind == 'str':
+        return '|'.join(spec.choices) if spec.choices else 'any'
+    def num(v):
+        return str(int(v)) if spec.kind == 'int' else f'{v:g}'
+    lo, hi = math.isfinite(spec.lo), math.isfinite(spec.hi)
+    if lo and hi:
+        return f'[{num(spec.lo)}, {num(spec.hi)}]'
+    if lo:
+        return f'>= {num(spec.lo)}'
+    if hi:
+        return f'<= {num(spec.hi)}'
+    return 'any'
+
+
+def param_text(value):
+    """Return a parameter value as a ROS params file spells it (true, 0.001, [1.0, 2.0])."""
+    if isinstance(value, bool):
+        return 'true' if value else 'false'
+    if isinstance(value, (list, tuple)):
+        return '[' + ', '.join(param_text(v) for v in value) + ']'
+    if isinstance(value, str):
+        return value if value else "''"
+    return repr(value)
+
+
+def _columns(rows, indent='  '):
+    """Return rows of cells as aligned lines (the last cell is not padded)."""
+    widths = [max(len(r[i]) for r in rows) for i in range(len(rows[0]) - 1)]
+    return [indent + '  '.join(c.ljust(w) for c, w in zip(r, widths)) + '  ' + r[-1]
+            for r in rows]
+
+
+def node_help(name, summary, topics, specs, values, read_only=(), exits=''):
+    """
+    Return a node's --help text: usage, summary, its topics, every parameter with type,
+    default, unit and range (from the ParamSpecs the node declares), and the exit codes.
+
+    :param topics: Topic of every topic the node publishes or subscribes
+    :param values: {name: default}, as the node declares them
+    :param read_only: names that cannot be set after start
+    """
+    lines = [f'usage: {name} [--help] [--ros-args [-p NAME:=VALUE ...] '
+             '[--params-file FILE ...] [-r __ns:=/NAMESPACE]]', '', summary.strip(), '',
+             'topics (relative names resolve in the node\'s namespace):']
+    lines += _columns([(t.direction, t.name, t.type, t.qos, t.content) for t in topics])
+    ro = set(read_only)
+    note = ('all read-only after start' if ro >= {s.name for s in specs} else
+            'settable at run time unless marked read-only')
+    lines += ['', f'parameters ({len(specs)}; defaults from config/, {note}):']
+    rows = [('name', 'type', 'default', 'unit', 'range', 'description')]
+    for s in specs:
+        desc = s.description + (' (read-only)' if s.name in ro and note[0] == 's' else '')
+        rows.append((s.name, spec_type(s), param_text(values[s.name]), s.unit, spec_range(s),
+                     desc))
+    lines += _columns(rows)
+    if exits:
+        lines += ['', f'exit codes: {exits}']
+    return '\n'.join(lines) + '\n'
+
+
+def answer_help(text, args=None):
+    """
+    If the command line asks for --help, print text() (a callable, so that nothing is
+    loaded otherwise) and return True; a closed stdout (| head) ends it quietly.
+    """
+    import os
+    import sys
+    if not help_requested(args):
+        return False
+    try:
+        sys.stdout.write(text())
+        sys.stdout.flush()
+    except BrokenPipeError:
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+    return True

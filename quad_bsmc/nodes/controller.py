@@ -37,10 +37,11 @@ from trajectory_msgs.msg import MultiDOFJointTrajectory
 from nav_msgs.msg import Odometry
 from quad_bsmc import control_core as cc
 from quad_bsmc.controllers import (check_consistency, CONTROLLER_NODE, CONTROLLER_SPECS,
-                                   Controller, default_params)
+                                   Controller)
+from quad_bsmc.nodes.controller_spec import node_defaults, NODE_SPECS, READ_ONLY
 from quad_sim import cdr
 from quad_sim.cli import EXIT_USAGE
-from quad_sim.config import ConfigError, PLANT_SPECS, validate, defaults
+from quad_sim.config import ConfigError, validate
 from quad_sim.frames import N_ODOM, O_QUAT, odom_to_state, quat_to_euler
 from quad_sim.messages import reference_rows
 from quad_sim.model import hover_speed
@@ -53,7 +54,6 @@ from quad_sim.trajectories import N_REF_CTRL, R_P, R_PSI
 STATE_LABELS = ('stamp_s',) + cc.OUT_LABELS
 PENDING_MAX = 1000  # states kept while their reference point has not arrived
 REFUSED_SPANS_MAX = 1000  # time spans of refused references kept
-NODE_SPECS = CONTROLLER_SPECS + (PLANT_SPECS[1],)   # plant.dt: the control period
 
 
 def fast_reference_rows(data):
@@ -109,9 +109,7 @@ class ControllerNode(Node):
     def __init__(self, **kwargs):
         """Declare parameters, build the controller, create the topics."""
         super().__init__(CONTROLLER_NODE, **kwargs)
-        vals = default_params()
-        vals.update(defaults(PLANT_SPECS[1:2], ('vehicle.yaml',), (CONTROLLER_NODE,)))
-        declare_specs(self, NODE_SPECS, vals, read_only=('plant.dt',))
+        declare_specs(self, NODE_SPECS, node_defaults(), read_only=READ_ONLY)
         params = validate(NODE_SPECS, current_values(self, NODE_SPECS), 'parameters')
         self.dt = params.pop('plant.dt')
         _warm_up(params, self.dt)

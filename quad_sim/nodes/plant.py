@@ -43,63 +43,16 @@ from quad_sim import model as qm
 from quad_sim import sensors
 from quad_sim.cdr import joint_velocity, joint_velocity_msg, ODOM_FIELDS
 from quad_sim.cli import EXIT_DIVERGED, EXIT_SILENT, EXIT_USAGE
-from quad_sim.config import (ConfigError, defaults, load_yaml, config_path, ParamSpec,
-                             PLANT_SPECS, validate, VEHICLE_SPECS)
+from quad_sim.config import ConfigError, validate, VEHICLE_SPECS
 from quad_sim.disturbances import wind_array, wind_eval
 from quad_sim.frames import N_ODOM, state_to_odom, step_time, steps_of
 from quad_sim.messages import odom_msg
+from quad_sim.nodes.plant_spec import NODE_NAME, PLANT_NODE_SPECS, plant_defaults
 from quad_sim.ros_common import (CdrTemplate, current_values, DATA_QOS, declare_specs,
                                  deserialize_checked, flush_publishers, MATCH_TIMEOUT,
                                  rotor_joint_template, rotor_joint_values, run_node, SimTime,
                                  Stopped, Throttle)
 
-NODE_NAME = 'plant_sim'
-RUN_SPECS = (
-    ParamSpec('duration', 'float', 'simulated time to run, 0 = until stopped', 's', 0.0, 1e7),
-    ParamSpec('lockstep', 'bool', 'wait for the rotor command of every step'),
-    ParamSpec('realtime_factor', 'float', 'pace of the real-time mode (1 = wall clock)', '-',
-              0.01, 100.0),
-    ParamSpec('command_timeout', 'float', 'lockstep: wall time to wait for a command', 's',
-              0.01, 3600.0),
-    ParamSpec('failsafe_stale', 'float', 'real-time: a rotor_cmd older than this is not applied',
-              's', 0.0, 60.0),
-    ParamSpec('failsafe_grace', 'float', 'real-time: hover thrust until this long after the '
-              'last rotor_cmd, then descend', 's', 0.0, 60.0),
-    ParamSpec('failsafe_thrust', 'float', 'real-time: thrust after the grace, x m g', '-',
-              0.0, 1.0),
-    ParamSpec('wait_subscribers', 'int', 'odom subscribers to wait for before step 0', '-',
-              0, 100),
-    ParamSpec('wind.scale', 'float', 'wind magnitude factor, 0 = calm', '-', 0.0, 10.0),
-    ParamSpec('wind.amplitude', 'floats', 'wind amplitudes x, y, z', 'm/s^2', 0.0, 100.0, size=3),
-    ParamSpec('wind.frequency', 'floats', 'wind frequencies x, y, z', 'Hz', 0.0, 100.0, size=3),
-    ParamSpec('wind.phase', 'floats', 'wind phases x, y, z', 'rad', -10.0, 10.0, size=3),
-    ParamSpec('wind.gust_width', 'float', 'gust edge width', 's', 1e-3, 100.0),
-    ParamSpec('wind.gust_x', 'floats', 'x gust +start, +end, -start, -end', 's', 0.0, 1e7,
-              size=4),
-    ParamSpec('wind.gust_y', 'floats', 'y gust +start, +end, -start, -end', 's', 0.0, 1e7,
-              size=4),
-    ParamSpec('wind.gust_z', 'floats', 'z gust +start, +end, -start, -end', 's', 0.0, 1e7,
-              size=4),
-    ParamSpec('odom_noise.pos_std', 'float', 'odometry position noise std dev (world ENU)', 'm',
-              0.0, 100.0),
-    ParamSpec('odom_noise.att_std', 'float', 'odometry Euler-angle noise std dev', 'rad',
-              0.0, 3.2),
-    ParamSpec('odom_noise.vel_std', 'float', 'odometry velocity noise std dev (world ENU)',
-              'm/s', 0.0, 100.0),
-    ParamSpec('odom_noise.rate_std', 'float', 'odometry body-rate noise std dev (body FLU)',
-              'rad/s', 0.0, 100.0),
-    ParamSpec('odom_noise.seed', 'int', 'seed of the odometry noise generator', '-', 0,
-              2**31 - 1),
-    ParamSpec('odom_delay', 'float', 'transport delay of odom (rounded to whole steps)', 's',
-              0.0, 1.0),
-)
-RUN_DEFAULTS = {'duration': 0.0, 'lockstep': True, 'realtime_factor': 1.0,
-                'command_timeout': 5.0, 'failsafe_stale': 0.05, 'failsafe_grace': 0.5,
-                'failsafe_thrust': 0.9,
-                'wait_subscribers': 1, 'odom_noise.pos_std': 0.0, 'odom_noise.att_std': 0.0,
-                'odom_noise.vel_std': 0.0, 'odom_noise.rate_std': 0.0, 'odom_noise.seed': 1,
-                'odom_delay': 0.0}
-PLANT_NODE_SPECS = VEHICLE_SPECS + PLANT_SPECS + RUN_SPECS
 DISCOVERY_SETTLE = 3.5  # [s] peers matched this long before step 0 (see wait_peers)
 
 
@@ -109,17 +62,6 @@ class PeerSilent(Exception):
 
 class Diverged(Exception):
     """The vehicle state left the documented limits."""
-
-
-def plant_defaults():
-    """Return the default parameters of plant_sim from config/."""
-    vals = defaults(VEHICLE_SPECS + PLANT_SPECS, ('vehicle.yaml',), (NODE_NAME,))
-    vals.update(RUN_DEFAULTS)
-    wm = load_yaml(config_path('scenarios.yaml')).get('wind_model', {})
-    vals['wind.scale'] = 0.0
-    for key in ('amplitude', 'frequency', 'phase', 'gust_width', 'gust_x', 'gust_y', 'gust_z'):
-        vals['wind.' + key] = wm.get(key)
-    return vals
 
 
 class PlantNode(Node):

@@ -29,40 +29,19 @@ from std_msgs.msg import Float64MultiArray
 from quad_sim import cdr
 from quad_sim.bag import BagError, BagWriter, qos_profile_yaml
 from quad_sim.cli import EXIT_FAIL, EXIT_USAGE, signal_name
-from quad_sim.config import ConfigError, ParamSpec, validate
+from quad_sim.config import ConfigError, validate
 from quad_sim.log_time import LogClock
+from quad_sim.nodes.recorder_spec import (CLOCK, LOG_TIME, NODE_NAME, REC_DEFAULTS, REC_SPECS,
+                                          RECEIPT, RECORDED, STATE_STAMP)
 from quad_sim.ros_common import (current_values, DATA_QOS, declare_specs, deserialize_checked,
                                  LATCHED_QOS, message_class, run_node, SimTime, spin_batched)
 
-NODE_NAME = 'bag_recorder'
-# how a topic's log time is chosen (quad_sim.log_time): at its simulation-time stamp (the
-# first builtin_interfaces/Time of the message, or controller_state's stamp_s), /clock (which
-# also advances the recorder's clock), or at receipt (the latest /clock)
-STAMP, STATE_STAMP, CLOCK, RECEIPT = 'stamp', 'state_stamp', 'clock', 'receipt'
+PARAMETER_EVENTS_QOS = QoSProfile(history=HistoryPolicy.KEEP_ALL,
+                                  reliability=ReliabilityPolicy.RELIABLE,
+                                  durability=DurabilityPolicy.VOLATILE)
+_QOS = {'DATA': DATA_QOS, 'LATCHED': LATCHED_QOS, 'EVENTS': PARAMETER_EVENTS_QOS}
 # topic (relative names resolve in the node's namespace), type, QoS, log time
-TOPICS = (
-    ('odom', 'nav_msgs/msg/Odometry', DATA_QOS, STAMP),
-    ('ground_truth', 'nav_msgs/msg/Odometry', DATA_QOS, STAMP),
-    ('reference', 'trajectory_msgs/msg/MultiDOFJointTrajectory', LATCHED_QOS, STAMP),
-    ('reference_path', 'nav_msgs/msg/Path', LATCHED_QOS, STAMP),
-    ('rotor_cmd', 'sensor_msgs/msg/JointState', DATA_QOS, STAMP),
-    ('rotor_speeds', 'sensor_msgs/msg/JointState', DATA_QOS, STAMP),
-    ('disturbance', 'geometry_msgs/msg/AccelStamped', DATA_QOS, STAMP),
-    ('attitude_reference', 'geometry_msgs/msg/Vector3Stamped', DATA_QOS, STAMP),
-    ('controller_state', 'std_msgs/msg/Float64MultiArray', DATA_QOS, STATE_STAMP),
-    ('/clock', 'rosgraph_msgs/msg/Clock', DATA_QOS, CLOCK),
-    ('/parameter_events', 'rcl_interfaces/msg/ParameterEvent',
-     QoSProfile(history=HistoryPolicy.KEEP_ALL, reliability=ReliabilityPolicy.RELIABLE,
-                durability=DurabilityPolicy.VOLATILE), RECEIPT),
-)
-REC_SPECS = (
-    ParamSpec('bag_path', 'str', 'bag directory to create (must not exist or be empty)'),
-    ParamSpec('compression', 'str', 'MCAP chunk compression', choices=('zstd', 'lz4', 'none')),
-    ParamSpec('drain_time', 'float', 'on stop, wait this long for late messages', 's', 0.0,
-              60.0),
-    ParamSpec('drain_max', 'float', 'on stop, take late messages for at most this long', 's',
-              0.0, 3600.0),
-)
+TOPICS = tuple((t.name, t.type, _QOS[t.qos], LOG_TIME[t.name]) for t in RECORDED)
 BATCH_PERIOD = 0.01  # [s] wall time between bursts of taking messages (they queue in DDS)
 
 
@@ -72,8 +51,7 @@ class RecorderNode(Node):
     def __init__(self, **kwargs):
         """Open the bag (fails early with a clear reason) and subscribe."""
         super().__init__(NODE_NAME, **kwargs)
-        declare_specs(self, REC_SPECS, {'bag_path': '', 'compression': 'zstd',
-                                        'drain_time': 0.5, 'drain_max': 10.0},
+        declare_specs(self, REC_SPECS, REC_DEFAULTS,
                       read_only=[s.name for s in REC_SPECS])
         v = validate(REC_SPECS, current_values(self, REC_SPECS), 'parameters')
         if not v['bag_path']:

@@ -22,28 +22,19 @@ from trajectory_msgs.msg import MultiDOFJointTrajectory
 
 from quad_sim.cdr import stamp, stamp_ns
 from quad_sim.cli import EXIT_USAGE
-from quad_sim.config import ConfigError, config_path, defaults, ParamSpec, PLANT_SPECS, validate
+from quad_sim.config import ConfigError, validate
 from quad_sim.frames import euler_to_quat, step_time, steps_of
 from quad_sim.messages import reference_msg, WORLD_FRAME
+from quad_sim.nodes.trajectory_spec import NODE_NAME, TRAJ_SPECS, trajectory_defaults
 from quad_sim.ros_common import (CdrTemplate, current_values, DATA_QOS, declare_specs,
                                  flush_publishers, LATCHED_QOS, run_node, set_stamp, SimTime,
                                  spin_batched)
-from quad_sim.scenarios import load_scenarios
-from quad_sim.trajectories import N_REF, R_A, R_DDPSI, R_DPSI, R_P, R_PSI, R_V, SHAPES, \
-    TRAJ_KINDS, TRAJ_PARAMS, traj_eval, trajectory_array
+from quad_sim.trajectories import N_REF, R_A, R_DDPSI, R_DPSI, R_P, R_PSI, R_V, TRAJ_PARAMS, \
+    traj_eval, trajectory_array
 
-NODE_NAME = 'trajectory_generator'
 # [s] wall time between bursts of taking /clock; a chunk is half a chunk ahead, so at 1 ms
 # steps this leaves 50 steps of slack for 5 ms of latency even at 10x real time
 BATCH_PERIOD = 0.005
-SHAPE_NAMES = tuple(sorted(SHAPES))   # every kind's shape parameters (quad_sim.trajectories)
-TRAJ_SPECS = (
-    ParamSpec('trajectory.kind', 'str', 'reference kind', choices=tuple(TRAJ_KINDS)),
-    ParamSpec('duration', 'float', 'length of the published path, 0 = 60 s', 's', 0.0, 1e7),
-    ParamSpec('horizon', 'int', 'points per reference message', '-', 1, 100000),
-    ParamSpec('path_period', 'float', 'spacing of reference_path poses', 's', 1e-3, 100.0),
-) + tuple(ParamSpec(f'trajectory.{n}', 'float', f'shape parameter {n}', SHAPES[n].unit,
-                    SHAPES[n].lo, SHAPES[n].hi) for n in SHAPE_NAMES) + (PLANT_SPECS[1],)
 
 
 # the float64 fields of a reference point that messages.reference_msg sets, in chunk_values order
@@ -68,20 +59,6 @@ def chunk_values(rows):
     v[:, 11:14] = rows[:, R_A:R_A + 3]
     v[:, 14] = rows[:, R_DDPSI]
     return v.ravel().tolist()
-
-
-def trajectory_defaults():
-    """Return the defaults: the circle of config/scenarios.yaml."""
-    _, data = load_scenarios(config_path('scenarios.yaml'))
-    vals = {f'trajectory.{n}': 0.0 for n in SHAPE_NAMES}
-    circle = data['trajectories']['circle']
-    vals['trajectory.kind'] = circle['kind']
-    for k, v in circle.items():
-        if k != 'kind':
-            vals[f'trajectory.{k}'] = float(v)
-    vals.update({'duration': 0.0, 'horizon': 100, 'path_period': 0.05})
-    vals.update(defaults(PLANT_SPECS[1:2], ('vehicle.yaml',), (NODE_NAME,)))
-    return vals
 
 
 class TrajectoryNode(Node):

@@ -627,7 +627,7 @@ def test_realtime_failsafe_is_in_the_bag(tmp_path):
     stamps, with the tolerance the plant measured (its largest lateness of a step decision)."""
     from quad_bsmc.analysis import load_run
     from quad_sim.model import VehicleParams
-    from quad_sim.nodes.plant import RUN_DEFAULTS
+    from quad_sim.nodes.plant_spec import RUN_DEFAULTS
     from bag_checks import check_bag
     grace = RUN_DEFAULTS['failsafe_grace']  # [s]
     stale = RUN_DEFAULTS['failsafe_stale']  # [s]

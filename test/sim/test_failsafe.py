@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from quad_sim.failsafe import DESCENT, Failsafe, HOLD, NOMINAL
-from quad_sim.nodes.plant import RUN_DEFAULTS
+from quad_sim.nodes.plant_spec import RUN_DEFAULTS
 
 STALE = RUN_DEFAULTS['failsafe_stale']    # [s]
 GRACE = RUN_DEFAULTS['failsafe_grace']    # [s]

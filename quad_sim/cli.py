@@ -176,12 +176,33 @@ def node_help(name, summary, topics, specs, values, read_only=(), exits=''):
     return '\n'.join(lines) + '\n'
 
 
+def quiet_closed_stdout():
+    """After a BrokenPipeError on stdout (its reader, e.g. head, has quit): point stdout at
+    /dev/null, so that nothing more fails or prints a traceback at exit."""
+    import os
+    import sys
+    os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+
+
+def process_age():
+    """Return the seconds since this process started (Linux: /proc/self/stat; elsewhere 0.0),
+    so that a timeout a user gives can count its start-up too."""
+    import os
+    import time
+    try:
+        with open('/proc/self/stat', encoding='ascii') as f:
+            fields = f.read().rsplit(')', 1)[1].split()
+        start = int(fields[19]) / os.sysconf('SC_CLK_TCK')   # field 22: starttime [ticks]
+        return max(time.clock_gettime(time.CLOCK_BOOTTIME) - start, 0.0)
+    except (OSError, ValueError, IndexError, AttributeError):
+        return 0.0
+
+
 def answer_help(text, args=None):
     """
     If the command line asks for --help, print text() (a callable, so that nothing is
     loaded otherwise) and return True; a closed stdout (| head) ends it quietly.
     """
-    import os
     import sys
     if not help_requested(args):
         return False
@@ -189,5 +210,5 @@ def answer_help(text, args=None):
         sys.stdout.write(text())
         sys.stdout.flush()
     except BrokenPipeError:
-        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        quiet_closed_stdout()
     return True

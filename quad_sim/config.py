@@ -165,6 +165,16 @@ _Loader.add_implicit_resolver(
     list('-+0123456789.'))
 
 
+def yaml_value(text):
+    """
+    Return the value of one YAML scalar or flow list read as the config files are read
+    (1e-3 is a float).
+
+    :raises yaml.YAMLError: not YAML
+    """
+    return yaml.load(text, Loader=_Loader)  # noqa: S506  (a SafeLoader)
+
+
 def load_yaml(path):
     """
     Read a YAML file into Python data.

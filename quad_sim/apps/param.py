@@ -11,8 +11,11 @@ short-lived node with a unique name in a private context.
     quad_param dump bsmc_controller [--output F]    a params YAML (node: ros__parameters: ...)
     quad_param load bsmc_controller F               set the file's values, all or none
 
-An integer VALUE for a double parameter is sent as a double (``set ... k1 4`` works), and a
-string parameter takes VALUE as it is written. A set the node rejects prints the node's
+VALUE is read as the config files are (1e-3 is a double, -0.5 and -inf are values, not
+options); nan and inf (any spelling) are refused as not finite. An integer VALUE for a double
+parameter is sent as a double (``set ... k1 4`` works), and a string parameter takes VALUE as
+it is written. --timeout counts from the start of quad_param, so a missing node is reported
+within it. Output into a closed pipe (``| head``) ends quietly. A set the node rejects prints the node's
 reason. Bad input (node not found within --timeout, unknown parameter, wrong type, rejected
 value, bad file) prints one line on stderr and exits 2; a service that stops answering
 exits 1.
@@ -27,9 +30,9 @@ import time
 import uuid
 
 import yaml
-from quad_sim.cli import (EXIT_FAIL, EXIT_OK, EXIT_USAGE, split_ros_args, UsageError,
-                          UsageParser)
-from quad_sim.config import nest
+from quad_sim.cli import (EXIT_FAIL, EXIT_OK, EXIT_USAGE, process_age, quiet_closed_stdout,
+                          split_ros_args, UsageError, UsageParser)
+from quad_sim.config import nest, yaml_value
 
 _NODE_RE = re.compile(r'^(/[A-Za-z_][A-Za-z0-9_]*)+$')
 # ParameterType constants (rcl_interfaces/msg/ParameterType), without importing it here
@@ -40,6 +43,13 @@ TYPE_NAMES = {NOT_SET: 'not set', BOOL: 'bool', INTEGER: 'integer', DOUBLE: 'dou
               INTEGER_ARRAY: 'integer array', DOUBLE_ARRAY: 'double array',
               STRING_ARRAY: 'string array'}
 _INT64 = (-(1 << 63), (1 << 63) - 1)
+# nan, inf, infinity in any case, signed, with or without YAML's leading dot (.nan, -.inf)
+_NON_FINITE = re.compile(r'^[-+]?\.?(nan|inf|infinity)$', re.I)
+# a command-line word that is a negative number (-0.5, -1e-3, -inf, -.inf) is a VALUE,
+# not an option (argparse alone takes only -1 and -0.5 as numbers)
+_NEGATIVE_NUMBER = re.compile(r'^-(\d[\d_]*\.?\d*([eE][-+]?\d+)?|\.\d+([eE][-+]?\d+)?'
+                              r'|\.?inf|\.?infinity|\.?nan)$', re.I)
+REPORT_RESERVE = 0.5  # [s] wall time kept within --timeout to report a missing node and exit
 
 
 class ServiceError(Exception):
@@ -61,14 +71,18 @@ def full_node_name(name):
 
 def parse_value(text):
     """
-    Return the Python value of a command-line VALUE, read as YAML (as ros2 param set does).
+    Return the Python value of a command-line VALUE, read as YAML the way the config files
+    are read (quad_sim.config.yaml_value: 1e-3 is a float, as for ROS's own parser); nan,
+    inf and infinity in any spelling are floats (refused later as not finite).
 
     Text that is not YAML, or is empty, is a string.
 
     :raises UsageError: a mapping (a parameter holds a scalar or a list)
     """
+    if _NON_FINITE.match(text.strip()):
+        return float(text.strip().replace('.', ''))
     try:
-        val = yaml.safe_load(text)
+        val = yaml_value(text)
     except yaml.YAMLError:
         return text
     if val is None:
@@ -216,14 +230,17 @@ class ParamClient:
     SERVICES = ('list_parameters', 'describe_parameters', 'get_parameters', 'set_parameters',
                 'set_parameters_atomically')
 
-    def __init__(self, node, executor, target, timeout):
+    def __init__(self, node, executor, target, timeout, started=None):
         """
         Create the service clients (nothing is called yet).
 
         :param node: our node; executor: an executor spinning it
         :param target: fully qualified name of the remote node
         :param timeout: [s] wall time to wait for the node and for each answer
+        :param started: time.monotonic() the node's timeout counts from (the process start;
+            default now)
         """
+        self.started = time.monotonic() if started is None else started
         from rcl_interfaces.srv import (DescribeParameters, GetParameters, ListParameters,
                                         SetParameters, SetParametersAtomically)
         self.node = node
@@ -237,11 +254,12 @@ class ParamClient:
 
     def wait(self, services):
         """
-        Wait until the node's services are there.
+        Wait until the node's services are there, until REPORT_RESERVE before the timeout
+        counted from self.started.
 
         :raises UsageError: not found within the timeout (the nodes seen are named)
         """
-        end = time.monotonic() + self.timeout
+        end = self.started + self.timeout - REPORT_RESERVE
         while True:
             if all(self.clients[s].service_is_ready() for s in services):
                 return
@@ -252,9 +270,9 @@ class ParamClient:
                       for n, ns in self.node.get_node_names_and_namespaces()
                       if n != self.node.get_name())
         seen_text = ', '.join(seen) if seen else 'none'
-        raise UsageError(f'node {self.target} not found within {self.timeout:g} s '
-                         f'(nodes seen: {seen_text}; is ROS_DOMAIN_ID '
-                         f'{os.environ.get("ROS_DOMAIN_ID", "0")} right?)')
+        raise UsageError(f'node {self.target} not found within the discovery timeout of '
+                         f'{self.timeout:g} s (--timeout; nodes seen: {seen_text}; is '
+                         f'ROS_DOMAIN_ID {os.environ.get("ROS_DOMAIN_ID", "0")} right?)')
 
     def _call(self, service, request):
         """
@@ -376,6 +394,10 @@ def _typed_values(client, flat, source):
     descs = client.describe(list(flat))
     values = {}
     for name, v in flat.items():
+        bad = [x for x in (v if isinstance(v, list) else [v])
+               if isinstance(x, float) and not math.isfinite(x)]
+        if bad:
+            raise UsageError(f'{source}{name}: must be finite, got {bad[0]!r}')
         try:
             values[name] = to_value(v, descs[name].type)
         except UsageError as exc:
@@ -477,13 +499,15 @@ def parse_args(argv):
                '  quad_param load bsmc_controller gains.yaml\n'
                'exit status: 0 success, 2 bad input or a rejected value, 1 other failures',
         formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap._negative_number_matcher = _NEGATIVE_NUMBER   # argparse's own test, widened
     ap.add_argument('command', choices=tuple(COMMANDS), help='what to do')
     ap.add_argument('node', help='node name, e.g. bsmc_controller or /ns/bsmc_controller')
     ap.add_argument('name', nargs='?', help='parameter name (list: a prefix; load: the FILE)')
     ap.add_argument('value', nargs='?', help='set: the new value, read as YAML')
     ap.add_argument('--output', '-o', help='dump: write to this file instead of stdout')
     ap.add_argument('--timeout', type=float, default=10.0,
-                    help='seconds to wait for the node and for each answer (default 10)')
+                    help='seconds to find the node (counted from the start of quad_param) '
+                         'and to wait for each answer (default 10)')
     args = ap.parse_args(argv)
     if not (math.isfinite(args.timeout) and args.timeout > 0.0):
         ap.error('--timeout: must be > 0')
@@ -494,9 +518,11 @@ def parse_args(argv):
     return args
 
 
-def run(args, ros_args=(), out=None):
+def run(args, ros_args=(), out=None, started=None):
     """
     Run one command in a private context with a uniquely named node; return the exit code.
+
+    :param started: time.monotonic() that --timeout counts from (default now)
 
     :raises UsageError, ServiceError: as the commands do
     """
@@ -518,7 +544,7 @@ def run(args, ros_args=(), out=None):
                                  enable_rosout=False)
         executor = SingleThreadedExecutor(context=ctx)
         executor.add_node(node)
-        client = ParamClient(node, executor, fqn, args.timeout)
+        client = ParamClient(node, executor, fqn, args.timeout, started)
         return COMMANDS[args.command](client, args, out)
     finally:
         if executor is not None:
@@ -530,10 +556,16 @@ def run(args, ros_args=(), out=None):
 
 def main(argv=None):
     """Run quad_param."""
+    started = time.monotonic() - (process_age() if argv is None else 0.0)
     argv, ros_args = split_ros_args(sys.argv[1:] if argv is None else argv)
-    args = parse_args(argv)
     try:
-        return run(args, ros_args)
+        args = parse_args(argv)
+        code = run(args, ros_args, started=started)
+        sys.stdout.flush()   # a closed pipe shows here, not at exit
+        return code
+    except BrokenPipeError:   # | head has quit: what it read is all it wanted
+        quiet_closed_stdout()
+        return EXIT_OK
     except UsageError as exc:
         print(f'quad_param: {exc}', file=sys.stderr)
         return EXIT_USAGE

@@ -184,6 +184,24 @@ def test_value_conversion_and_yaml():
         assert yaml.safe_load(param_cli.yaml_text(v)) == v
 
 
+def test_values_read_like_the_config_files():
+    """1e-3 and 2e-2 are doubles (as in a params file), nan/inf in any spelling are floats
+    (refused later as not finite), and negative numbers are VALUEs, not options."""
+    assert param_cli.parse_value('1e-3') == 0.001 and param_cli.parse_value('2E-2') == 0.02
+    assert param_cli.parse_value('[1e-3, 2]') == [0.001, 2]
+    assert param_cli.parse_value('-0.5') == -0.5
+    for text, want in (('nan', 'nan'), ('NaN', 'nan'), ('.nan', 'nan'), ('inf', 'inf'),
+                       ('-inf', '-inf'), ('-.inf', '-inf'), ('+Infinity', 'inf')):
+        assert repr(param_cli.parse_value(text)) == want, text
+    assert param_cli.parse_value('info') == 'info' and param_cli.parse_value('-x') == '-x'
+    for word in ('-0.5', '-1e-3', '-inf', '-.inf', '-nan', '-2', '-.5', '-1.5E+3'):
+        args = param_cli.parse_args(['set', 'bsmc_controller', 'bsmc.z.k1', word,
+                                     '--timeout', '2'])
+        assert (args.value, args.timeout) == (word, 2.0)
+    with pytest.raises(SystemExit):          # an unknown option is still one
+        param_cli.parse_args(['set', 'bsmc_controller', 'bsmc.z.k1', '-x'])
+
+
 # --------------------------------------------------------------------------- live process
 @pytest.fixture(scope='module')
 def live(tmp_path_factory):
@@ -206,7 +224,10 @@ def live(tmp_path_factory):
     probe = param_cli.ParamClient(node, ex, '/bsmc_controller', timeout=60.0)
     try:
         probe.wait(param_cli.ParamClient.SERVICES)
-    except param_cli.UsageError:
+        # the services exist from the node's start, but are served only once it spins,
+        # after compiling its kernels (long with an empty numba cache)
+        probe.list_names()
+    except (param_cli.UsageError, param_cli.ServiceError):
         stop(proc)
         raise AssertionError(log.read_text()[-2000:]) from None
     probe.timeout = 10.0
@@ -256,7 +277,12 @@ def test_list_get_set_against_live_node(live):
 
 @pytest.mark.parametrize('argv, text', [
     (('set', 'bsmc_controller', 'bsmc.z.k2', '-1'), 'out of range'),
-    (('set', 'bsmc_controller', 'bsmc.z.k2', '.nan'), 'rejected'),
+    (('set', 'bsmc_controller', 'bsmc.z.k2', '.nan'), 'bsmc.z.k2: must be finite, got nan'),
+    (('set', 'bsmc_controller', 'bsmc.z.k2', 'nan'), 'bsmc.z.k2: must be finite, got nan'),
+    (('set', 'bsmc_controller', 'bsmc.z.k2', 'inf'), 'bsmc.z.k2: must be finite, got inf'),
+    (('set', 'bsmc_controller', 'bsmc.z.k2', '-inf'), 'bsmc.z.k2: must be finite, got -inf'),
+    (('set', 'bsmc_controller', 'bsmc.z.k2', '-0.5'), 'rejected bsmc.z.k2 = -0.5'),
+    (('set', 'bsmc_controller', 'bsmc.z.k2', '-1e-3'), 'rejected bsmc.z.k2 = -0.001'),
     (('set', 'bsmc_controller', 'bsmc.z.k2', 'big'), 'wrong type'),
     (('set', 'bsmc_controller', 'bsmc.z.kk', '1.0'), "no parameter 'bsmc.z.kk'"),
     (('set', 'bsmc_controller', 'law', 'pid'), 'not one of'),
@@ -273,6 +299,51 @@ def test_bad_input_exit_2_one_line(live, argv, text):
     assert text in err
     assert len(err.strip().splitlines()) == 1 and 'Traceback' not in err
     assert _all(live) == before
+
+
+def test_exponent_value_is_a_double(live):
+    """set ... bsmc.z.k1 1e-3 sets the double 0.001 (it was refused as the string '1e-3')."""
+    try:
+        rc, out, err = _cli('set', 'bsmc_controller', 'bsmc.z.k1', '1e-3')
+        assert rc == 0 and out.strip() == 'set bsmc.z.k1 = 0.001', err
+        assert _get(live, 'bsmc.z.k1') == 0.001
+    finally:
+        _cli('set', 'bsmc_controller', 'bsmc.z.k1', repr(default_params()['bsmc.z.k1']))
+
+
+def _quad_param():
+    return os.path.join(os.path.dirname(sys.executable), 'quad_param')
+
+
+def test_closed_pipe_ends_quietly(live):
+    """quad_param list bsmc_controller into a pipe whose reader has quit (| head): exit 0,
+    nothing on stderr (it was a BrokenPipeError traceback); --help likewise."""
+    for argv in (['list', 'bsmc_controller'], ['--help']):
+        r, w = os.pipe()
+        os.close(r)
+        try:
+            res = subprocess.run([_quad_param(), *argv], stdout=w, stderr=subprocess.PIPE,
+                                 text=True, timeout=60, env=dict(os.environ))
+        finally:
+            os.close(w)
+        assert (res.returncode, res.stderr) == (0, ''), argv
+
+
+def test_missing_node_reported_within_the_timeout_it_states():
+    """quad_param get /nobody x --timeout 4 in an empty domain: exit 2 within 4 s of wall
+    time from the process start (it took 10.5 s for a 10 s timeout), after waiting at least
+    4 - REPORT_RESERVE - 1 s; one line naming the timeout."""
+    timeout = 4.0  # [s]
+    env = dict(os.environ, ROS_DOMAIN_ID=str(fresh_domain()))
+    t0 = time.monotonic()
+    res = subprocess.run([_quad_param(), 'get', '/nobody', 'x', '--timeout', f'{timeout:g}'],
+                         capture_output=True, text=True, timeout=60, env=env)
+    wall = time.monotonic() - t0
+    assert res.returncode == 2
+    assert res.stderr.startswith('quad_param: node /nobody not found within the discovery '
+                                 'timeout of 4 s (--timeout; nodes seen: none;')
+    assert len(res.stderr.strip().splitlines()) == 1
+    assert timeout - param_cli.REPORT_RESERVE - 1.0 <= wall < timeout, wall
 
 
 def test_dump_load_round_trip_and_params_file(live, tmp_path):

@@ -30,6 +30,7 @@ setup(
             'quad_bringup = quad_bsmc.apps.bringup:main',
             'quad_tune = quad_bsmc.apps.tune:main',
             'quad_param = quad_sim.apps.param:main',
+            'quad_topic = quad_sim.apps.topic:main',
             'quad_bag_play = quad_sim.apps.bag_play:main',
             'quad_analyze = quad_bsmc.apps.analyze:main',
         ],

@@ -17,12 +17,42 @@ class UsageError(Exception):
     """Bad input: str() is the one line to print; exit 2."""
 
 
+def closest(name, known):
+    """Return the known name closest to name (difflib, ratio >= 0.6), or None."""
+    import difflib
+    close = difflib.get_close_matches(str(name), [str(k) for k in known], n=1, cutoff=0.6)
+    return close[0] if close else None
+
+
+def did_you_mean(name, known):
+    """Return " (did you mean 'X'?)" for the known name closest to name, or ''."""
+    close = closest(name, known)
+    return f' (did you mean {close!r}?)' if close else ''
+
+
+def unknown_text(what, name, known):
+    """Return "unknown WHAT 'NAME' (did you mean 'X'? known: ...)": the closest known name,
+    if one is close, and the known names (the first 60)."""
+    known = sorted(str(k) for k in known)
+    close = closest(name, known)
+    hint = f'did you mean {close!r}? ' if close else ''
+    listed = ', '.join(known[:60]) + (f', ... ({len(known)} in all)' if len(known) > 60 else '')
+    return f'unknown {what} {name!r} ({hint}known: {listed or "none"})'
+
+
 class UsageParser(argparse.ArgumentParser):
-    """ArgumentParser whose usage errors are one line and exit EXIT_USAGE."""
+    """ArgumentParser whose usage errors are one line and exit EXIT_USAGE; a value outside an
+    option's choices gets a "did you mean"."""
 
     def error(self, message):
         """Print one line pointing at --help and exit 2."""
         self.exit(EXIT_USAGE, f'{self.prog}: {message} (see --help)\n')
+
+    def _check_value(self, action, value):
+        # argparse's own check, with unknown_text's message (its name is stable since 3.2)
+        if action.choices is not None and value not in action.choices:
+            what = (action.dest if action.option_strings else 'choice').replace('_', ' ')
+            raise argparse.ArgumentError(action, unknown_text(what, value, action.choices))
 
 
 def plain(obj):

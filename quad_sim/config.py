@@ -14,6 +14,8 @@ from dataclasses import dataclass, field
 
 import yaml
 
+from quad_sim.cli import did_you_mean
+
 
 class ConfigError(Exception):
     """A bad configuration value or file; str() is one line naming file, key and problem."""
@@ -62,7 +64,8 @@ class ParamSpec:
             if not isinstance(value, str):
                 raise ValueError(f'expected a string, got {value!r}')
             if self.choices and value not in self.choices:
-                raise ValueError(f'{value!r} is not one of {", ".join(self.choices)}')
+                raise ValueError(f'{value!r} is not one of {", ".join(self.choices)}'
+                                 + did_you_mean(value, self.choices))
             return value
         if isinstance(value, bool) or not isinstance(value, (int, float)):
             raise ValueError(f'expected a number [{self.unit}], got {value!r}')
@@ -272,7 +275,8 @@ def validate(specs, values, source, require_all=True, allow_unknown=False):
         if spec is None:
             if allow_unknown:
                 continue
-            raise ConfigError(f'{source}: {name}: unknown key')
+            raise ConfigError(f'{source}: {name}: unknown key'
+                              + did_you_mean(name, by_name))
         try:
             out[name] = spec.check(val)
         except ValueError as exc:

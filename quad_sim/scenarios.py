@@ -9,7 +9,7 @@ the suite and the GA all build runs from it.
 import math
 from dataclasses import dataclass, field, replace
 
-
+from quad_sim.cli import did_you_mean, unknown_text
 from quad_sim.config import ConfigError, config_path, load_param_file, load_yaml
 from quad_sim.disturbances import wind_array
 from quad_sim.trajectories import trajectory_array
@@ -178,8 +178,8 @@ def get_scenario(name, path=None):
     """
     scns, _ = load_scenarios(path)
     if name not in scns:
-        raise ConfigError(f'{path or config_path(SCENARIO_FILE)}: scenarios: unknown scenario '
-                          f'{name!r} (known: {", ".join(sorted(scns))})')
+        raise ConfigError(f'{path or config_path(SCENARIO_FILE)}: scenarios: '
+                          f'{unknown_text("scenario", name, scns)}')
     return scns[name]
 
 
@@ -215,8 +215,7 @@ def load_suite(name, path=None):
     if not isinstance(suites, dict) or not suites:
         raise ConfigError(f'{path}: suite: missing or not a mapping')
     if name not in suites:
-        raise ConfigError(f'{path}: suite: unknown suite {name!r} '
-                          f'(known: {", ".join(sorted(suites))})')
+        raise ConfigError(f'{path}: suite: {unknown_text("suite", name, suites)}')
     groups = suites[name]
     if not isinstance(groups, dict):
         raise ConfigError(f'{path}: suite.{name}: expected a mapping group -> list')
@@ -234,7 +233,8 @@ def load_suite(name, path=None):
                                   '{scenario: NAME, params: {...}}')
             sname = ent['scenario']
             if not isinstance(sname, str) or sname not in scns:
-                raise ConfigError(f'{path}: {key}[{i}]: unknown scenario {sname!r}')
+                raise ConfigError(f'{path}: {key}[{i}]: unknown scenario {sname!r}'
+                                  + did_you_mean(sname, scns))
             params = ent.get('params') or {}
             if not isinstance(params, dict):
                 raise ConfigError(f'{path}: {key}[{i}].params: expected a mapping')

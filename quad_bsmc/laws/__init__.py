@@ -19,6 +19,7 @@ from numba import njit
 
 from quad_bsmc.laws import bsc, bsmc, smc
 from quad_bsmc.laws.base import CHANNELS, Law
+from quad_sim.cli import did_you_mean
 from quad_sim.config import ConfigError
 from quad_sim.dispatch import int_dispatch
 
@@ -61,7 +62,8 @@ def law(name):
     :raises ConfigError: unknown law, naming the known ones
     """
     if name not in LAWS:
-        raise ConfigError(f'law: {name!r} is not one of {", ".join(LAWS)}')
+        raise ConfigError(f'law: {name!r} is not one of {", ".join(LAWS)}'
+                          + did_you_mean(name, LAWS))
     return LAWS[name]
 
 

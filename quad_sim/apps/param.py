@@ -30,8 +30,8 @@ import time
 import uuid
 
 import yaml
-from quad_sim.cli import (EXIT_FAIL, EXIT_OK, EXIT_USAGE, process_age, quiet_closed_stdout,
-                          split_ros_args, UsageError, UsageParser)
+from quad_sim.cli import (did_you_mean, EXIT_FAIL, EXIT_OK, EXIT_USAGE, process_age,
+                          quiet_closed_stdout, split_ros_args, UsageError, UsageParser)
 from quad_sim.config import nest, yaml_value
 
 _NODE_RE = re.compile(r'^(/[A-Za-z_][A-Za-z0-9_]*)+$')
@@ -342,9 +342,8 @@ class ParamClient:
         """Raise UsageError naming the first of names the node does not have."""
         have = set(self.list_names())
         bad = [n for n in names if n not in have] or list(names)
-        close = [h for h in sorted(have) if h.rsplit('.', 1)[-1] == bad[0].rsplit('.', 1)[-1]]
-        hint = f' (did you mean {close[0]}?)' if close else ''
-        raise UsageError(f'{self.target} has no parameter {bad[0]!r}{hint}')
+        raise UsageError(f'{self.target} has no parameter {bad[0]!r}'
+                         + did_you_mean(bad[0], have))
 
     def set_atomically(self, values):
         """

@@ -269,3 +269,15 @@ def test_graph_equals_in_process(law, tmp_path):
         for axis, val in m_core[key].items():
             assert m_graph[key][axis] == pytest.approx(val, rel=1e-6, abs=0.0), (key, axis)
     assert m_graph['max_rotor_speed'] == m_core['max_rotor_speed']
+
+
+def test_unknown_law_names_the_closest():
+    """laws.law('bsmcc'): ConfigError listing the laws, with the closest one (difflib)."""
+    from quad_sim.config import ConfigError
+    with pytest.raises(ConfigError) as err:
+        laws.law('bsmcc')
+    assert str(err.value) == (f"law: 'bsmcc' is not one of {', '.join(laws.LAWS)} "
+                              "(did you mean 'bsmc'?)")
+    with pytest.raises(ConfigError) as err:
+        laws.law('pid')
+    assert 'did you mean' not in str(err.value)

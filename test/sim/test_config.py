@@ -242,6 +242,28 @@ def test_unknown_scenario_lists_the_known_ones():
     assert "'nope'" in msg and f'known: {", ".join(known)}' in msg
 
 
+def test_typos_get_a_did_you_mean():
+    """The closest known name (difflib) is offered for a scenario, a suite, a choice and a
+    parameter key; a name close to nothing gets none."""
+    with pytest.raises(qc.ConfigError) as err:
+        qs.get_scenario('cirlce')
+    assert "unknown scenario 'cirlce' (did you mean 'circle'? known: all_bsc, " in str(err.value)
+    with pytest.raises(qc.ConfigError) as err:
+        qs.get_scenario('nope')
+    assert "unknown scenario 'nope' (known: all_bsc, " in str(err.value)
+    with pytest.raises(qc.ConfigError) as err:
+        qs.load_suite('papr')
+    assert str(err.value).endswith("suite: unknown suite 'papr' (did you mean 'paper'? known: "
+                                   f"{', '.join(sorted(qs.load_scenarios()[1]['suite']))})")
+    spec = qc.ParamSpec('law', 'str', 'control law', choices=('bsmc', 'smc', 'bsc'))
+    with pytest.raises(ValueError) as err:
+        spec.check('bscm')
+    assert str(err.value) == "'bscm' is not one of bsmc, smc, bsc (did you mean 'bsc'?)"
+    with pytest.raises(qc.ConfigError) as err:
+        qc.validate(qc.VEHICLE_SPECS, {'vehicle.masss': 1.5}, 'f.yaml', require_all=False)
+    assert str(err.value) == "f.yaml: vehicle.masss: unknown key (did you mean 'vehicle.mass'?)"
+
+
 def scenario_file(tmp_path, change):
     """Write a copy of the shipped scenarios.yaml with change(data) applied; return it."""
     with open(qc.config_path(qs.SCENARIO_FILE), encoding='utf-8') as f:

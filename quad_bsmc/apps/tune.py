@@ -30,7 +30,6 @@ not depend on it.
 Bad input prints one line on stderr and exits 2.
 """
 
-import argparse
 import json
 import math
 import os
@@ -46,7 +45,7 @@ from quad_bsmc.laws import GAIN_SHAPE, LAWS
 from quad_bsmc.laws.base import CHANNELS
 from quad_sim.config import ConfigError, defaults, PLANT_SPECS, VEHICLE_SPECS
 from quad_sim.scenarios import get_scenario, load_scenarios
-from quad_sim.cli import EXIT_OK, EXIT_USAGE, UsageError
+from quad_sim.cli import EXIT_OK, EXIT_USAGE, unknown_text, UsageError, UsageParser
 
 DEFAULT_DURATION = 20.0            # [s] tuning run length (docs/MODEL.md 4.3)
 DEFAULT_VALIDATE = ('circle', 'figure8', 'helix', 'circle_m0.5', 'circle_m10', 'circle_m15',
@@ -201,7 +200,15 @@ def _units(law, ch):
     return ', '.join(g.unit_of(ch) for g in LAWS[law].gains)
 
 
-def write_params_yaml(path, law, x, note):
+def beaten_text(best_j, default_j):
+    """Return the line that says whether the GA's best beat the default gains."""
+    if best_j < default_j:
+        return f'The defaults were beaten: best J {best_j:.6g} < default J {default_j:.6g}.'
+    return (f'The defaults were NOT beaten: best J {best_j:.6g} >= default J {default_j:.6g}; '
+            'these gains are no better than config/controller.yaml.')
+
+
+def write_params_yaml(path, law, x, note, beaten=''):
     """
     Write the tuned gains as a ROS parameter file for bsmc_controller.
 
@@ -210,15 +217,16 @@ def write_params_yaml(path, law, x, note):
 
     :param x: gene vector (n,)
     :param note: one-line description of the tuning (comment at the top)
+    :param beaten: beaten_text() of the tuning, a comment line below the note
     """
     vals = gains_params(law, x)
-    lines = [f'# GA-tuned {law.upper()} gains, written by quad_tune (docs/MODEL.md 4.3).',
-             f'# {note}',
-             '# Use: quad_bringup --scenario circle --params-file THIS_FILE',
-             '#  or: bsmc_controller --ros-args --params-file THIS_FILE',
-             f'{CONTROLLER_NODE}:', '  ros__parameters:',
-             f'    law: {law}  # [-] source: quad_tune --law',
-             f'    {law}:']
+    lines = ([f'# GA-tuned {law.upper()} gains, written by quad_tune (docs/MODEL.md 4.3).',
+              f'# {note}'] + ([f'# {beaten}'] if beaten else [])
+             + ['# Use: quad_bringup --scenario circle --params-file THIS_FILE',
+                '#  or: bsmc_controller --ros-args --params-file THIS_FILE',
+                f'{CONTROLLER_NODE}:', '  ros__parameters:',
+                f'    law: {law}  # [-] source: quad_tune --law',
+                f'    {law}:'])
     for ch in CHANNELS:
         body = ', '.join(f'{n}: {vals[f"{law}.{ch}.{n}"]!r}' for n in LAWS[law].gain_names)
         lines.append(f'      {ch}: {{{body}}}  # [{_units(law, ch)}] source: quad_tune GA')
@@ -287,7 +295,7 @@ def parse_scenario(text):
 
 def build_parser():
     """Return the argparse parser of quad_tune."""
-    ap = argparse.ArgumentParser(
+    ap = UsageParser(
         prog='quad_tune',
         description=f'Tune {"/".join(LAWS)} gains with the GA of docs/MODEL.md 4.3.')
     ap.add_argument('--law', choices=tuple(LAWS), default='bsmc',
@@ -360,8 +368,7 @@ def settings_from_args(args):
         validate = list(args.validate)
         bad = [n for n in validate if n not in known]
         if bad:
-            raise UsageError(f'--validate {bad[0]}: unknown scenario (known: '
-                             f'{", ".join(sorted(known))})')
+            raise UsageError(f'--validate: {unknown_text("scenario", bad[0], known)}')
     else:
         validate = [n for n in DEFAULT_VALIDATE if n in known]
     hist, plot, ckpt = side_paths(out)
@@ -494,6 +501,7 @@ def summarize(st, problem, runs):
     best = int(np.argmin(js))
     x = xs[best]
     x0 = problem.default_genes
+    default_j = float(problem.objective(x0[None])[0])
     tune_names = [n for n, _ in st['scenarios']]
     evals = {'tuned': problem.report(x, tune_names, st['duration']),
              'default': problem.report(x0, tune_names, st['duration'])}
@@ -507,9 +515,10 @@ def summarize(st, problem, runs):
                      '(docs/MODEL.md 4.2)',
         'gene_order': names,
         'best_run': best, 'best_j': float(js[best]),
+        'defaults_beaten': bool(float(js[best]) < default_j),
         'best_genes': dict(zip(names, [float(v) for v in x])),
         'default_genes': dict(zip(names, [float(v) for v in x0])),
-        'default_j': float(problem.objective(x0[None])[0]),
+        'default_j': default_j,
         'runs_mean_genes': dict(zip(names, [float(v) for v in xs.mean(axis=0)])),
         'runs_std_genes': dict(zip(names, [float(v) for v in xs.std(axis=0)])),
         'runs_mean_j': float(js.mean()), 'runs_std_j': float(js.std()),
@@ -521,12 +530,14 @@ def summarize(st, problem, runs):
     }
 
 
-def print_summary(hist, out=sys.stdout):
-    """Print the tuned-vs-default table of a history dict."""
+def print_summary(hist, out=None):
+    """Print the tuned-vs-default table of a history dict (to out, default stdout)."""
+    out = out or sys.stdout
     print(f'best J {hist["best_j"]:.6g} (run {hist["best_run"]}), default J '
           f'{hist["default_j"]:.6g}; runs J mean {hist["runs_mean_j"]:.6g} +- '
           f'{hist["runs_std_j"]:.3g}; {hist["evaluations"]} evaluations in '
           f'{hist["wall_time_s"]:.1f} s', file=out)
+    print(beaten_text(hist['best_j'], hist['default_j']), file=out)
     for title, block in (('tuning', hist['tuning_scenarios']),
                          ('validation', hist['validation_scenarios'])):
         if not block:
@@ -585,7 +596,8 @@ def tune(settings, runs=None, active=None, quiet=False, threads=None, together=N
     write_params_yaml(settings['out'], settings['law'], best,
                       f'J = {hist["best_j"]:.6g} on {items} ({settings["duration"]:g} s), '
                       f'best of {settings["runs"]} run(s), pop {settings["population"]}, '
-                      f'{settings["generations"]} generations, seed {settings["seed"]}')
+                      f'{settings["generations"]} generations, seed {settings["seed"]}',
+                      beaten_text(hist['best_j'], hist['default_j']))
     G.save_json(settings['history'], hist)
     write_plot(settings['plot'], hist['runs'], hist['default_j'], settings['law'])
     return hist

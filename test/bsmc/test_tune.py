@@ -71,6 +71,7 @@ def test_yaml_gains_reproduce_the_reported_objective(tmp_path):
     (['--duration', '0'], '--duration'),
     (['--resume', '/nonexistent/ckpt.json'], 'not found'),
     (['--scenario', 'noise_bsmc'], 'noise'),
+    (['--scenario', 'cirle'], "unknown scenario 'cirle' (did you mean 'circle'? known: "),
 ])
 def test_bad_input_is_one_line_and_exit_2(tmp_path, capsys, argv, needle):
     """Every bad input prints one 'quad_tune: error:' line naming the problem; exit 2."""
@@ -92,6 +93,46 @@ def test_bad_scenario_exit_code_2_from_the_command_line(tmp_path):
     p = subprocess.run(cmd[:3] + ['--law', 'pid'], capture_output=True, text=True,
                        timeout=120)
     assert p.returncode == 2
+    p = subprocess.run(cmd[:3] + ['--law', 'bsmcc'], capture_output=True, text=True,
+                       timeout=120)
+    assert p.returncode == 2
+    assert p.stderr == ("quad_tune: argument --law: unknown law 'bsmcc' (did you mean 'bsmc'? "
+                        "known: bsc, bsmc, smc) (see --help)\n")
+
+
+def test_unknown_validation_scenario_did_you_mean(tmp_path, capsys):
+    """--validate with a typo: exit 2 before any run, one line with the closest name."""
+    rc = tune.main(['--validate', 'setpont', '--quiet', '--out', str(tmp_path / 'x.yaml')])
+    err = capsys.readouterr().err.splitlines()
+    assert rc == 2 and len(err) == 1
+    assert err[0].startswith("quad_tune: error: --validate: unknown scenario 'setpont' (did "
+                             "you mean 'setpoint'? known: ")
+
+
+def test_yaml_and_summary_say_whether_the_defaults_were_beaten(tmp_path, capsys):
+    """Two individuals, one generation (seed 0): the random one is worse, so the best is
+    the defaults; the history says so, and the YAML's header and the summary say it in one
+    line. Twenty individuals over ten generations (seed 0) beat them and say that."""
+    out = str(tmp_path / 'not.yaml')
+    rc = tune.main(['--population', '2', '--generations', '1', '--runs', '1', '--elite', '1',
+                    '--duration', '0.3', '--quiet', '--no-validate', '--seed', '0',
+                    '--out', out])
+    assert rc == 0
+    hist = json.load(open(out[:-5] + '.json'))
+    assert hist['best_j'] == hist['default_j'] and hist['defaults_beaten'] is False
+    line = (f'The defaults were NOT beaten: best J {hist["best_j"]:.6g} >= default J '
+            f'{hist["default_j"]:.6g}; these gains are no better than config/controller.yaml.')
+    header = open(out).read().splitlines()
+    assert header[0].startswith('# GA-tuned BSMC gains') and header[2] == f'# {line}'
+    assert line in capsys.readouterr().out.splitlines()
+    out = str(tmp_path / 'yes.yaml')
+    rc = tune.main(['--population', '20', '--generations', '10', '--runs', '1', '--duration',
+                    '0.3', '--quiet', '--no-validate', '--seed', '0', '--out', out])
+    hist = json.load(open(out[:-5] + '.json'))
+    assert rc == 0 and hist['best_j'] < hist['default_j'] and hist['defaults_beaten'] is True
+    assert open(out).read().splitlines()[2] == (
+        f'# The defaults were beaten: best J {hist["best_j"]:.6g} < default J '
+        f'{hist["default_j"]:.6g}.')
 
 
 def test_resume_after_an_interruption_equals_an_uninterrupted_run(tmp_path):

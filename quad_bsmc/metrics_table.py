@@ -172,7 +172,8 @@ def table(runs, fields=None, markdown=False, by_run=None):
     by_run = len(runs) > 2 if by_run is None else by_run
     if by_run:
         rows = [[label] + [_text(f, m) for f in fields] for label, m in runs]
-        return grid(['run'] + [f.header for f in fields], rows, markdown) + _notes(ms, markdown)
+        return (grid(['run'] + [f.header for f in fields], rows, markdown)
+                + _notes(ms, markdown, fields))
     labels = [label or 'value' for label, _ in runs]
     two = len(runs) == 2
     rows = []
@@ -182,7 +183,7 @@ def table(runs, fields=None, markdown=False, by_run=None):
             row += _change(f, *ms)
         rows.append(row)
     headers = ['metric'] + labels + (['B - A', 'change'] if two else [])
-    return grid(headers, rows, markdown) + _notes(ms, markdown)
+    return grid(headers, rows, markdown) + _notes(ms, markdown, fields)
 
 
 def _text(f, m):
@@ -200,8 +201,28 @@ def _change(f, ma, mb):
     return [f.show(d), rel]
 
 
-def _notes(ms, markdown):
-    """Return the footnotes: the step of the chattering index, an undefined one."""
+def _step_reasons(ms, fields):
+    """Return why the step metrics of fields shown as '-' have no value
+    (quad_bsmc.metrics.step_metrics gives None in exactly these cases)."""
+    kinds = set()
+    for f in fields:
+        parts = f.key.split('.')
+        if parts[0] != 'step' or len(parts) != 3:
+            continue
+        for m in ms:
+            st = (m.get('step') or {}).get(parts[1])
+            if isinstance(st, dict) and st.get(parts[2]) is None:
+                kinds.add('none' if st.get('overshoot') is None else parts[2])
+    text = {'none': 'step -: no step (the start and the final reference are equal)',
+            'rise_time': 'rise_time -: the response never reached 90 % of its step in the run',
+            'settling_time': 'settling_time -: still outside the +-2 % band at the end of the '
+                             'run'}
+    return [text[k] for k in ('none', 'rise_time', 'settling_time') if k in kinds]
+
+
+def _notes(ms, markdown, fields=()):
+    """Return the footnotes: the step of the chattering index, the reason of every value
+    of fields shown as nan or '-'."""
     dts = sorted({m['dt'] for m in ms if _is_number(m.get('dt'))})
     out = []
     if dts:
@@ -210,4 +231,5 @@ def _notes(ms, markdown):
     if any(_is_number(m.get('chattering_index')) and not math.isfinite(m['chattering_index'])
            for m in ms):
         out.append(f'nan: fewer than 4 steps in the chattering window t >= {CHATTER_T0:g} s')
+    out += _step_reasons(ms, fields)
     return ('\n' if markdown and out else '') + ''.join(f'{line}\n' for line in out)

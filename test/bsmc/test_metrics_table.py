@@ -46,6 +46,24 @@ def test_one_run_has_a_row_per_metric_with_its_value():
     assert rows['step.z.overshoot'] == ['3.79', '%'] and rows['diverged'] == ['no']
     assert 'step.x.rise_time' not in rows
     assert 'at dt = 1 ms' in text and 'nan:' not in text
+    assert text.endswith('\nsettling_time -: still outside the +-2 % band at the end of the '
+                         'run\n')
+    assert 'rise_time -:' not in text and 'step -:' not in text
+
+
+def test_every_dash_of_a_step_metric_has_its_reason():
+    """A '-' in the step rows is explained once per cause: no step at all (every value
+    None), never reached 90 %, never settled; a table without step rows has no such note."""
+    m = _m()
+    m['step'] = {'x': {'rise_time': None, 'settling_time': None, 'overshoot': None},
+                 'z': {'rise_time': None, 'settling_time': None, 'overshoot': 0.0}}
+    text = mt.table([('', m)])
+    assert _rows(text)['step.x.overshoot'] == ['-']
+    notes = text.splitlines()[-3:]
+    assert notes == ['step -: no step (the start and the final reference are equal)',
+                     'rise_time -: the response never reached 90 % of its step in the run',
+                     'settling_time -: still outside the +-2 % band at the end of the run']
+    assert '-:' not in mt.table([('r', m)] * 3, mt.SUMMARY)
 
 
 def test_a_diverged_run_hides_its_error_metrics():

@@ -7,6 +7,12 @@ start. The QoS of each topic follows what the recorder saw offered (rosbag2's
 offered_qos_profiles: reliable, transient-local for reference and reference_path) and falls
 back to the package's own QoS (quad_sim.ros_common) for a topic without that record.
 
+Before playing it waits (at most --wait-subscribers, 10 s by default; --no-wait: not at all)
+until every played topic but /clock has a subscriber, and after the first messages until the
+subscribers acknowledged them, so that a subscriber started first gets the whole span. The
+schedule starts at the first message played: the chunks before --start are not read, so a
+late --start never delays or bunches the first messages.
+
 /clock and /parameter_events are not republished unless asked for: --clock plays the bag's
 /clock if it has one, else publishes /clock from the log times (--clock-rate Hz), so that
 nodes with use_sim_time follow the bag; /parameter_events only when named in --topics.
@@ -25,6 +31,7 @@ from quad_sim.cli import (about, EXIT_FAIL, EXIT_OK, EXIT_USAGE, split_ros_args,
 CLOCK = '/clock'
 NOT_BY_DEFAULT = (CLOCK, '/parameter_events', '/rosout')
 LATCHED_NAMES = ('reference', 'reference_path')
+DEFAULT_WAIT = 10.0  # [s] wall time to wait for the subscribers unless --no-wait
 
 
 # --------------------------------------------------------------------------- ROS-free part
@@ -211,13 +218,15 @@ class Player:
                  if self.clock_pub is not None else [])
         k = 0
         n = 0
-        wall0 = time.monotonic()
-        items = schedule(self.reader.messages(self.topics), t0, rate, start_ns, duration_ns)
+        wall0 = None   # the schedule starts when the first message to play has been read
+        items = schedule(self.reader.messages(self.topics, begin), t0, rate, start_ns,
+                         duration_ns)
         first = set()
         first_offset = None
         for offset, topic, _, data in items:
             if first_offset is None:
                 first_offset = offset
+                wall0 = time.monotonic()
             if first and offset > first_offset:
                 wall0 += self._handshake(first, handshake)
                 first = set()
@@ -239,6 +248,8 @@ class Player:
                 first.add(pub)
         if first:
             wall0 += self._handshake(first, handshake)
+        if wall0 is None:   # nothing in the span: the clock alone
+            wall0 = time.monotonic()
         while k < len(ticks) and not stop.is_set:
             now = time.monotonic() - wall0
             if ticks[k][0] <= now:
@@ -290,12 +301,19 @@ def parse_args(argv):
                     help="publish /clock: the bag's own, or one from the log times")
     ap.add_argument('--clock-rate', type=float, default=100.0, metavar='HZ',
                     help='rate of a /clock made from log times [Hz of bag time] (default 100)')
-    ap.add_argument('--wait-subscribers', type=float, default=0.0, metavar='S',
+    ap.add_argument('--wait-subscribers', type=float, metavar='S',
                     help='before playing, wait up to S seconds until every played topic '
                          '(but /clock) has a subscriber, and after the first messages until '
-                         'the subscribers acknowledged them (default 0: do not wait)')
+                         f'the subscribers acknowledged them (default {DEFAULT_WAIT:g})')
+    ap.add_argument('--no-wait', action='store_true',
+                    help='play at once, without waiting for subscribers (a subscriber that '
+                         'is still being discovered misses the first messages)')
     ap.add_argument('--quiet', action='store_true', help='print nothing but errors')
     args = ap.parse_args(argv)
+    if args.no_wait and args.wait_subscribers is not None:
+        ap.error('--no-wait and --wait-subscribers exclude each other')
+    if args.wait_subscribers is None:
+        args.wait_subscribers = 0.0 if args.no_wait else DEFAULT_WAIT
     for opt, val, lo in (('--rate', args.rate, 0.0), ('--clock-rate', args.clock_rate, 0.0)):
         if not (math.isfinite(val) and val > lo):
             ap.error(f'{opt}: must be > 0, got {val:g}')

@@ -226,7 +226,7 @@ class BagReader:
                            f'second read (file changed since opened?): {exc}') from None
         return items
 
-    def _iter(self, topics=None):
+    def _iter(self, topics=None, start_ns=None):
         """Yield (log_time, file_index, channel_id, data) in log-time order.
 
         The chunks found by the scan are merged here rather than by mcap's
@@ -237,10 +237,13 @@ class BagReader:
         whole file in memory and raises EndOfFile at the cut before yielding a message.
 
         :param topics: topic names to read (None: all)
+        :param start_ns: log time [ns] before which nothing is wanted: the chunks that end
+            before it are not read (messages before it in the others are yielded too)
         """
         wanted = self._wanted(topics)
         segments = [s for scan, want in zip(self._scans, wanted) for s in scan.segments
-                    if want is None or not want.isdisjoint(s.channels)]
+                    if (want is None or not want.isdisjoint(s.channels))
+                    and (start_ns is None or s.end >= start_ns)]
         segments.sort(key=lambda s: (s.start, s.file_index, s.offset))
         streams = {}
         heap = []
@@ -276,14 +279,17 @@ class BagReader:
             for stream in streams.values():
                 stream.close()
 
-    def messages(self, topics=None):
+    def messages(self, topics=None, start_ns=None):
         """Yield (topic, log_time_ns, data_bytes) in log-time order.
 
         :param topics: topic name or names to read (None: all)
+        :param start_ns: yield only messages logged at or after this time [ns] (the chunks
+            before it are not read)
         """
         topic_of = self._topic_of
-        for log_time, index, channel_id, data in self._iter(topics):
-            yield topic_of[index][channel_id], log_time, data
+        for log_time, index, channel_id, data in self._iter(topics, start_ns):
+            if start_ns is None or log_time >= start_ns:
+                yield topic_of[index][channel_id], log_time, data
 
     def decode(self, topics=None):
         """Yield (topic, log_time_ns, msg), decoding CDR with the bag's own schemas.

@@ -227,3 +227,62 @@ def test_start_duration_rate_clock_and_loop(run_bag, tmp_path):
         assert ticks[:6] == [0, 10_000_000, 20_000_000, 30_000_000, 40_000_000, 49_000_000]
     finally:
         lis.close()
+
+
+def test_by_default_a_subscriber_started_first_gets_the_whole_span(run_bag):
+    """No waiting flag: quad_bag_play waits for the subscriber (default --wait-subscribers
+    10 s) and its acknowledgement of the first messages, so a listener started first gets
+    every odometry message of [0.5, 0.8) s (without it one got 7,439 of 8,000)."""
+    domain = fresh_domain()
+    lis = Listener(domain, {'/odom': Odometry})
+    try:
+        res = subprocess.run(PLAY + [str(run_bag), '--topics', 'odom', '--start', '0.5',
+                                     '--duration', '0.3', '--quiet'],
+                             env=_env(domain), capture_output=True, text=True, timeout=90)
+        assert res.returncode == 0, res.stderr
+        odom = lis.got['/odom']
+        assert lis.spin_until(lambda: len(odom) >= 300, 10.0)
+        assert [stamp_ns(m.header.stamp) for _, m in odom] == [
+            500_000_000 + k * 1_000_000 for k in range(300)]
+    finally:
+        lis.close()
+
+
+def test_no_wait_plays_at_once_and_a_missing_subscriber_is_named(run_bag):
+    """--no-wait into an empty domain ends well within the default wait; without it (1 s) the
+    topic without a subscriber is named; --no-wait with --wait-subscribers is bad usage."""
+    env = _env(fresh_domain())
+    t0 = time.monotonic()
+    res = subprocess.run(PLAY + [str(run_bag), '--topics', 'odom', '--duration', '0.1',
+                                 '--no-wait'], env=env, capture_output=True, text=True,
+                         timeout=90)
+    assert res.returncode == 0, res.stderr
+    assert time.monotonic() - t0 < bag_play.DEFAULT_WAIT and 'no subscriber' not in res.stderr
+    assert 'published 100 messages in 1 pass' in res.stderr
+    res = subprocess.run(PLAY + [str(run_bag), '--topics', 'odom', '--duration', '0.1',
+                                 '--wait-subscribers', '1'], env=env, capture_output=True,
+                         text=True, timeout=90)
+    assert res.returncode == 0, res.stderr
+    assert 'quad_bag_play: no subscriber after 1 s on /odom; playing anyway\n' in res.stderr
+    res = subprocess.run(PLAY + [str(run_bag), '--no-wait', '--wait-subscribers', '1'],
+                         env=env, capture_output=True, text=True, timeout=90)
+    assert res.returncode == 2 and res.stderr == (
+        'quad_bag_play: --no-wait and --wait-subscribers exclude each other (see --help)\n')
+
+
+def test_a_late_start_reads_no_chunk_before_it(run_bag, monkeypatch):
+    """messages(start_ns=...) yields exactly the messages from that log time on, and does not
+    read the chunks that end before it (so --start never delays the first message)."""
+    reader = BagReader(run_bag)
+    loaded = []
+    real = reader._load_segment
+    monkeypatch.setattr(reader, '_load_segment',
+                        lambda *a: loaded.append(a[2]) or real(*a))
+    every = list(reader.messages(['/odom']))
+    n_all = len(loaded)
+    loaded.clear()
+    begin = reader.start_ns + reader.duration_ns - 300_000_000   # the last 0.3 s
+    late = list(reader.messages(['/odom'], start_ns=begin))
+    assert late == [m for m in every if m[1] >= begin]
+    assert [m[1] for m in late] == list(range(begin, reader.end_ns + 1, 1_000_000))
+    assert all(seg.end >= begin for seg in loaded) and len(loaded) < n_all, (loaded, n_all)

@@ -445,6 +445,54 @@ def message_class(mtype):
         return None
 
 
+class ToolNode:
+    """
+    A command-line tool's node (quad_param, quad_topic): a private context initialised with
+    the tool's ROS arguments and our signal handling, a uniquely named node without parameter
+    services or rosout, and a single-threaded executor; all torn down on leaving the block.
+
+        with ToolNode('quad_topic', ros_args) as (node, executor): ...
+    """
+
+    def __init__(self, prog, ros_args=()):
+        """Name the tool (the node is prog_PID_RANDOM) and keep its ROS arguments."""
+        self.prog = prog
+        self.ros_args = list(ros_args)
+        self.ctx = self.node = self.executor = None
+
+    def __enter__(self):
+        """Start the context, the node and the executor; return (node, executor)."""
+        import uuid
+
+        import rclpy
+        from rclpy.executors import SingleThreadedExecutor
+        from rclpy.signals import SignalHandlerOptions
+        ensure_env()
+        self.ctx = rclpy.Context()
+        rclpy.init(args=[self.prog, *self.ros_args], context=self.ctx,
+                   signal_handler_options=SignalHandlerOptions.NO)
+        try:
+            self.node = rclpy.create_node(f'{self.prog}_{os.getpid()}_{uuid.uuid4().hex[:8]}',
+                                          context=self.ctx, start_parameter_services=False,
+                                          enable_rosout=False)
+            self.executor = SingleThreadedExecutor(context=self.ctx)
+            self.executor.add_node(self.node)
+        except BaseException:
+            self.__exit__(None, None, None)
+            raise
+        return self.node, self.executor
+
+    def __exit__(self, *exc):
+        """Shut the executor down, destroy the node, shut the context down."""
+        import rclpy
+        if self.executor is not None:
+            self.executor.shutdown(timeout_sec=1.0)
+        if self.node is not None:
+            self.node.destroy_node()
+        rclpy.try_shutdown(context=self.ctx)
+        return False
+
+
 def run_node(name, make_node, run, exits, finish=None, args=None):
     """
     Run a node process and return its exit code: rclpy initialised with our signal handling

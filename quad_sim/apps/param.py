@@ -27,7 +27,6 @@ import os
 import re
 import sys
 import time
-import uuid
 
 import yaml
 from quad_sim.cli import (did_you_mean, EXIT_FAIL, EXIT_OK, EXIT_USAGE, process_age,
@@ -525,32 +524,11 @@ def run(args, ros_args=(), out=None, started=None):
 
     :raises UsageError, ServiceError: as the commands do
     """
-    import rclpy
-    from rclpy.executors import SingleThreadedExecutor
-    from rclpy.signals import SignalHandlerOptions
-
-    from quad_sim.ros_common import ensure_env
-    out = out or sys.stdout
+    from quad_sim.ros_common import ToolNode
     fqn = full_node_name(args.node)
-    ensure_env()
-    ctx = rclpy.Context()
-    rclpy.init(args=['quad_param', *ros_args], context=ctx,
-               signal_handler_options=SignalHandlerOptions.NO)
-    node = executor = None
-    try:
-        name = f'quad_param_{os.getpid()}_{uuid.uuid4().hex[:8]}'
-        node = rclpy.create_node(name, context=ctx, start_parameter_services=False,
-                                 enable_rosout=False)
-        executor = SingleThreadedExecutor(context=ctx)
-        executor.add_node(node)
+    with ToolNode('quad_param', ros_args) as (node, executor):
         client = ParamClient(node, executor, fqn, args.timeout, started)
-        return COMMANDS[args.command](client, args, out)
-    finally:
-        if executor is not None:
-            executor.shutdown(timeout_sec=1.0)
-        if node is not None:
-            node.destroy_node()
-        rclpy.try_shutdown(context=ctx)
+        return COMMANDS[args.command](client, args, out or sys.stdout)
 
 
 def main(argv=None):

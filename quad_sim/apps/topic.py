@@ -297,33 +297,9 @@ def parse_args(argv):
 
 def run(args, ros_args=(), out=None):
     """Run one command in a private context with a uniquely named node; return the code."""
-    import os
-    import uuid
-
-    import rclpy
-    from rclpy.executors import SingleThreadedExecutor
-    from rclpy.signals import SignalHandlerOptions
-
-    from quad_sim.ros_common import ensure_env
-    out = out or sys.stdout
-    ensure_env()
-    ctx = rclpy.Context()
-    rclpy.init(args=['quad_topic', *ros_args], context=ctx,
-               signal_handler_options=SignalHandlerOptions.NO)
-    node = executor = None
-    try:
-        node = rclpy.create_node(f'quad_topic_{os.getpid()}_{uuid.uuid4().hex[:8]}',
-                                 context=ctx, start_parameter_services=False,
-                                 enable_rosout=False)
-        executor = SingleThreadedExecutor(context=ctx)
-        executor.add_node(node)
-        return COMMANDS[args.command](node, executor, args, out)
-    finally:
-        if executor is not None:
-            executor.shutdown(timeout_sec=1.0)
-        if node is not None:
-            node.destroy_node()
-        rclpy.try_shutdown(context=ctx)
+    from quad_sim.ros_common import ToolNode
+    with ToolNode('quad_topic', ros_args) as (node, executor):
+        return COMMANDS[args.command](node, executor, args, out or sys.stdout)
 
 
 def main(argv=None):

@@ -194,7 +194,7 @@ def node_help(name, summary, topics, specs, values, read_only=(), exits=''):
     ro = set(read_only)
     note = ('all read-only after start' if ro >= {s.name for s in specs} else
             'settable at run time unless marked read-only')
-    lines += ['', f'parameters ({len(specs)}; defaults from config/, {note}):']
+    lines += ['', f'parameters ({len(specs)}, with the defaults the node declares; {note}):']
     rows = [('name', 'type', 'default', 'unit', 'range', 'description')]
     for s in specs:
         desc = s.description + (' (read-only)' if s.name in ro and note[0] == 's' else '')

@@ -105,7 +105,7 @@ def test_node_help_is_quick_needs_no_ros_and_lists_every_parameter(node):
         assert by_name[row[0]][:5] == row
     assert [r[0] for r in table[1:]] == _spec_names(node)
     assert all(len(r) == 6 for r in table[1:])   # a description on every row
-    assert f'parameters ({len(table) - 1};' in res.stdout
+    assert f'parameters ({len(table) - 1}, with the defaults the node declares; ' in res.stdout
     assert re.search(r'^exit codes: 0 ', res.stdout, re.M)
 
 

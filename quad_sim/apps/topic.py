@@ -157,15 +157,28 @@ def publisher_qos(node, topic):
 
 
 def _subscribe(node, executor, args, raw, callback):
-    """Subscribe to args.topic with the publishers' QoS; return the message class."""
+    """
+    Subscribe to args.topic with the publishers' QoS once the graph has a publisher of it,
+    and wait until the subscription matched one (on a loaded machine discovery takes
+    seconds, which --duration should not count), all within --timeout.
+
+    :raises UsageError: no publisher within --timeout, or a type not installed here
+    """
     from quad_sim.ros_common import message_class
     topic = full_topic(args.topic)
+    end = time.monotonic() + args.timeout
     mtype = wait_topic(node, executor, topic, args.timeout)
+    while not node.get_publishers_info_by_topic(topic) and time.monotonic() < end:
+        executor.spin_once(timeout_sec=0.05)
     cls = message_class(mtype)
     if cls is None:
         raise UsageError(f'{topic}: type {mtype} is not installed here')
-    node.create_subscription(cls, topic, callback, publisher_qos(node, topic), raw=raw)
-    return cls
+    sub = node.create_subscription(cls, topic, callback, publisher_qos(node, topic), raw=raw)
+    while sub.get_publisher_count() == 0:
+        if time.monotonic() >= end:
+            raise UsageError(f'topic {topic}: no publisher matched within {args.timeout:g} s '
+                             '(--timeout)')
+        executor.spin_once(timeout_sec=0.05)
 
 
 def _spin(executor, done, duration):

@@ -40,6 +40,8 @@ class Publisher:
         self.odom = self.node.create_publisher(Odometry, 'odom', data)
         self.clock = self.node.create_publisher(Clock, 'clock', data)
         once = self.node.create_publisher(Odometry, 'latched', latched)
+        # a topic with a subscriber and no publisher
+        self.node.create_subscription(Clock, 'no_publisher', lambda m: None, data)
         msg = Odometry()
         msg.header.frame_id = 'earlier'
         msg.pose.pose.position.z = 9.5
@@ -148,13 +150,16 @@ def test_hz_stamps_exact_and_wall_rate(publisher):
 
 
 def test_missing_topic_and_bad_usage_one_line(publisher):
-    """A topic that is not there: exit 2 after --timeout, naming the timeout; usage errors
-    exit 2 with one line."""
+    """A topic that is not there, or has no publisher: exit 2 after --timeout, naming the
+    timeout; usage errors exit 2 with one line."""
     res = _quad_topic(publisher, 'echo', '/nope', '--timeout', '1')
     assert res.returncode == 2
     assert res.stderr.startswith('quad_topic: topic /nope not in the graph within 1 s '
                                  '(--timeout; topics seen: ')
     assert len(res.stderr.splitlines()) == 1
+    res = _quad_topic(publisher, 'hz', f'{NS}/no_publisher', '--timeout', '2')
+    assert (res.returncode, res.stderr) == (
+        2, f'quad_topic: topic {NS}/no_publisher: no publisher matched within 2 s (--timeout)\n')
     for argv in (['hz', '/x', '--window', '1'], ['list', '/x'], ['echo'],
                  ['hz', '/x', '--once']):
         res = _quad_topic(publisher, *argv)

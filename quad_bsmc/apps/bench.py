@@ -3,13 +3,19 @@ Benchmark of the lockstep simulation, printed in one run:
 
     python -m quad_bsmc.apps.bench                 # core loop, then a 10 s graph run
     python -m quad_bsmc.apps.bench --duration 20 --repeat 3
+    python -m quad_bsmc.apps.bench --part startstop  # only (4)
 
 Figures: (1) the core closed loop (plant + BSMC at 1 kHz, quad_bsmc.closed_loop.run_loop) on
 the 50 s circle, in steps/s and us/step, numba compilation excluded (warmed up first); (2)
 the ROS graph in lockstep at 1 kHz (quad_bringup: plant_sim, bsmc_controller,
 trajectory_generator and bag_recorder as four processes), as the plant's real-time factor of
 its stepping phase (its 'real-time factor' log line) and ms/step; (3) their ratio, i.e. how
-many times slower a step through the graph is than in-process.
+many times slower a step through the graph is than in-process; (4) start and stop of a short
+run, `quad_bringup --scenario circle --duration 1`: command to exit, command to step 0, the
+last step to the bag closed, to every process gone and to exit (wall, read from the lines the
+command prints as they come and from plant_sim's log stamps), each as a share of the whole and
+against the floor of one node process (python started, rclpy imported and initialised, a node
+created and destroyed) measured in the same run.
 
 The graph runs with ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST unless the caller set it, on its
 own ROS_DOMAIN_ID (--domain-id, default 100 + pid % 100), with the bag in a temporary
@@ -24,6 +30,7 @@ import shutil
 import subprocess
 import sys
 import tempfile
+import threading
 import time
 
 import numpy as np
@@ -103,6 +110,100 @@ def bench_graph(duration, domain_id, repeat):
     return best
 
 
+# plant_sim's log lines (rcutils' default format: [SEVERITY] [epoch seconds] [name]: message)
+_PLANT_LOG = r'\[INFO\] \[(\d+\.\d+)\] \[plant_sim\]: '
+_DONE_AT = re.compile(_PLANT_LOG + r'done: \d+ steps \([\d.]+ s simulated\) in ([\d.]+) s wall')
+_STEP0_AT = re.compile(_PLANT_LOG + r'step 0 ')
+# what the run prints, as (name, text the line starts with after its node's prefix)
+_MARKS = (('recorder recording', 'bag_recorder: recording to'),
+          ('controller ready', 'bsmc_controller: ready'),
+          ('generator ready', 'trajectory_generator: ready'),
+          ('plant ready', 'plant_sim: ready'),
+          ('bag closed', 'bag_recorder: wrote'))
+FLOOR_CODE = ('import rclpy; rclpy.init(); n = rclpy.create_node("bench_floor"); '
+              'n.destroy_node(); rclpy.shutdown()')
+
+
+def _timed_lines(stream, out):
+    """Append (time.time(), line) for every line of stream."""
+    for line in stream:
+        out.append((time.time(), line.rstrip('\n')))
+
+
+def node_floor(env):
+    """Return the wall time [s] of one bare node process (FLOOR_CODE)."""
+    t0 = time.perf_counter()
+    subprocess.run([sys.executable, '-P', '-c', FLOOR_CODE], env=env, check=True,
+                   stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL)
+    return time.perf_counter() - t0
+
+
+def bench_startstop(domain_id, duration=1.0):
+    """
+    Run quad_bringup --scenario circle --duration <duration> once and return {event: wall time
+    [s] after the command started} for: the _MARKS lines, 'step 0' and 'last step' (plant_sim's
+    log stamps: its step-0 line, or, from a plant that prints none, its done line's stamp less
+    the stepping wall time it reports), 'graph stopped' (quad_bringup's bag line: every process
+    is gone) and 'exit'; raise RuntimeError with the end of its output if it failed.
+    """
+    env = dict(os.environ)
+    env.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
+    tmp = tempfile.mkdtemp(prefix='quad_bench_')
+    err, out = [], []
+    try:
+        cmd = [sys.executable, '-m', 'quad_bsmc.apps.bringup', '--scenario', SCENARIO,
+               '--duration', f'{duration:g}', '--bag-dir', tmp, '--bag-name', 'startstop',
+               '--domain-id', str(domain_id)]
+        t0 = time.time()
+        p = subprocess.Popen(cmd, env=env, stdin=subprocess.DEVNULL, stdout=subprocess.PIPE,
+                             stderr=subprocess.PIPE, text=True, bufsize=1)
+        readers = [threading.Thread(target=_timed_lines, args=(p.stdout, out)),
+                   threading.Thread(target=_timed_lines, args=(p.stderr, err))]
+        for th in readers:
+            th.start()
+        rc = p.wait(timeout=600)
+        t_exit = time.time()
+        for th in readers:
+            th.join()
+    finally:
+        shutil.rmtree(tmp, ignore_errors=True)
+    text = '\n'.join(ln for _, ln in err)
+    done = _DONE_AT.search(text)
+    if rc != 0 or done is None:
+        tail = [ln for _, ln in err + out][-3:]
+        raise RuntimeError(f'quad_bringup exited {rc}: {" | ".join(tail)}')
+    ev = {'exit': t_exit - t0}
+    step0 = _STEP0_AT.search(text)
+    stepping = float(done.group(2))
+    ev['step 0'] = (float(step0.group(1)) if step0 else float(done.group(1)) - stepping) - t0
+    ev['last step'] = ev['step 0'] + stepping
+    for name, start in _MARKS:
+        hit = [t for t, ln in err if ln.split('] ', 1)[-1].startswith(start)]
+        if hit:
+            ev[name] = hit[0] - t0
+    hit = [t for t, ln in out if ln.startswith('bag: ')]
+    if hit:
+        ev['graph stopped'] = hit[0] - t0
+    ev['step 0 line'] = step0 is not None
+    return ev
+
+
+def print_startstop(ev, floor):
+    """Print the start and stop figures of bench_startstop (ev) against the node floor [s]."""
+    total = ev['exit']
+    print(f'start and stop (quad_bringup --scenario {SCENARIO} --duration 1, '
+          f'{"plant step-0 line" if ev["step 0 line"] else "plant done line less stepping"}): '
+          f'command to exit {total:.2f} s; one bare node process {floor:.2f} s')
+    order = sorted((t, n) for n, t in ev.items() if n not in ('exit', 'step 0 line'))
+    print('  ' + ', '.join(f'{n} {t:.2f}' for t, n in order) + ' s after the command')
+    last = ev['last step']
+    print(f'  command to step 0: {ev["step 0"]:.2f} s ({ev["step 0"] / total:.0%} of the run, '
+          f'{ev["step 0"] / floor:.1f}x the node floor); flight {last - ev["step 0"]:.2f} s')
+    stops = [(n, ev[n] - last) for n in ('bag closed', 'graph stopped', 'exit') if n in ev]
+    print('  last step to ' + ', '.join(f'{n} {d:.2f} s' for n, d in stops)
+          + f' ({(total - last) / total:.0%} of the run)')
+
+
 def main(argv=None):
     """Print the figures."""
     ap = argparse.ArgumentParser(prog='python -m quad_bsmc.apps.bench', description=__doc__.split(
@@ -113,10 +214,14 @@ def main(argv=None):
                     help='runs of each part; the best is printed (default 1)')
     ap.add_argument('--domain-id', type=int, default=100 + os.getpid() % 100,
                     help='ROS_DOMAIN_ID of the graph run (default 100 + pid %% 100)')
+    ap.add_argument('--part', choices=('all', 'startstop'), default='all',
+                    help='all figures (default) or only the start and stop of a short run')
     args = ap.parse_args(sys.argv[1:] if argv is None else argv)
     if not 0 <= args.domain_id <= 232 or args.duration <= 0 or args.repeat < 1:
         ap.error('need 0 <= --domain-id <= 232, --duration > 0 and --repeat >= 1')
     dt = defaults(PLANT_SPECS, ('vehicle.yaml',), ('plant_sim',))['plant.dt']
+    if args.part == 'startstop':
+        return startstop_part(args.domain_id)
 
     core_rate, core_cpu, core_steps = bench_core(args.repeat)
     print(f'core closed loop (plant + BSMC, {1 / dt:g} Hz, {SCENARIO} '
@@ -136,6 +241,20 @@ def main(argv=None):
           f'and shutdown)')
     print(f'ratio core / graph: {core_rate / graph_rate:,.0f}x (a step through the graph '
           f'takes {core_rate / graph_rate:,.0f} times the in-process step)')
+    return startstop_part(args.domain_id)
+
+
+def startstop_part(domain_id):
+    """Measure and print the start and stop of a short run; return the exit code."""
+    env = dict(os.environ, ROS_DOMAIN_ID=str(domain_id))
+    env.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
+    try:
+        floor = node_floor(env)
+        ev = bench_startstop(domain_id)
+    except (RuntimeError, subprocess.SubprocessError) as exc:
+        print(f'start and stop: failed: {exc}', file=sys.stderr)
+        return 1
+    print_startstop(ev, floor)
     return 0
 
 

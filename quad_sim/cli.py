@@ -10,6 +10,8 @@ import signal
 
 EXIT_OK, EXIT_FAIL, EXIT_USAGE = 0, 1, 2
 EXIT_SILENT, EXIT_DIVERGED = 3, 4
+# the nodes of a quad_bringup graph (docs/INTERFACES.md), in the order quad_sim.graph starts them
+GRAPH_NODES = ('bag_recorder', 'bsmc_controller', 'trajectory_generator', 'plant_sim')
 
 
 class UsageError(Exception):

@@ -29,10 +29,10 @@ import time
 import yaml
 
 from quad_sim.cli import (EXIT_DIVERGED, EXIT_FAIL, EXIT_OK, EXIT_SILENT, EXIT_USAGE,
-                          ready_line, signal_name, UsageError)
+                          GRAPH_NODES, ready_line, signal_name, UsageError)
 from quad_sim.config import config_path, ConfigError, load_yaml, nest, ParamSpec, validate
 
-NODES = ('bag_recorder', 'bsmc_controller', 'trajectory_generator', 'plant_sim')
+NODES = GRAPH_NODES
 MODULES = {
     'plant_sim': 'quad_sim.nodes.plant',
     'bsmc_controller': 'quad_bsmc.nodes.controller',

@@ -44,6 +44,7 @@ from quad_sim.config import ConfigError, PLANT_SPECS, validate, defaults
 from quad_sim.frames import N_ODOM, O_QUAT, odom_to_state, quat_to_euler
 from quad_sim.messages import reference_rows
 from quad_sim.model import hover_speed
+from quad_sim.readiness import Announcer
 from quad_sim.ros_common import (CdrTemplate, current_values, DATA_QOS, declare_specs,
                                  deserialize_checked, flush_publishers, LATCHED_QOS,
                                  rotor_joint_template, rotor_joint_values, run_node, SimTime,
@@ -153,6 +154,11 @@ class ControllerNode(Node):
         state.layout.dim = [MultiArrayDimension(label=','.join(STATE_LABELS), size=n,
                                                 stride=n)]
         self._state = CdrTemplate(state, None, [f'data.{i}' for i in range(n)])
+        # readiness (quad_sim.readiness): a publisher of odom and of reference, until the
+        # first state is answered
+        self.announcer = Announcer(self, {f'sub {self.resolve_topic_name(t)}': 1
+                                          for t in ('odom', 'reference')},
+                                   lambda: self.steps + self.fallbacks > 0)
 
     # -- parameters ----------------------------------------------------------------------
     def _merged(self, changes):

@@ -48,6 +48,7 @@ from quad_sim.config import (ConfigError, defaults, load_yaml, config_path, Para
 from quad_sim.disturbances import wind_array, wind_eval
 from quad_sim.frames import N_ODOM, state_to_odom, step_time, steps_of
 from quad_sim.messages import odom_msg
+from quad_sim.readiness import Judge
 from quad_sim.ros_common import (CdrTemplate, current_values, DATA_QOS, declare_specs,
                                  deserialize_checked, flush_publishers, MATCH_TIMEOUT,
                                  rotor_joint_template, rotor_joint_values, run_node, SimTime,
@@ -100,7 +101,9 @@ RUN_DEFAULTS = {'duration': 0.0, 'lockstep': True, 'realtime_factor': 1.0,
                 'odom_noise.vel_std': 0.0, 'odom_noise.rate_std': 0.0, 'odom_noise.seed': 1,
                 'odom_delay': 0.0}
 PLANT_NODE_SPECS = VEHICLE_SPECS + PLANT_SPECS + RUN_SPECS
-DISCOVERY_SETTLE = 3.5  # [s] peers matched this long before step 0 (see wait_peers)
+# [s] wall time between looks at the graph's readiness before step 0 (a look is about 1 ms
+# of graph queries here); the plant also looks whenever an announcement comes
+READY_POLL = 0.01
 
 
 class PeerSilent(Exception):
@@ -167,6 +170,8 @@ class PlantNode(Node):
         self.sub_cmd = self.create_subscription(JointState, 'rotor_cmd', self._on_cmd, DATA_QOS,
                                                 raw=True)
         self.sim_time = SimTime(self)  # the plant is the clock: no /clock subscription
+        self.judge = Judge(self, {f'sub {self.sub_cmd.topic_name}': 1,
+                                  f'pub {self.pub_odom.topic_name}': vals['wait_subscribers']})
         self.stop = None          # StopFlag, set by main()
         self._cmd = None          # command for the current step (lockstep)
         # real time: the command watchdog; its clock starts at step 0 (run_realtime)
@@ -266,30 +271,26 @@ class PlantNode(Node):
 
     def wait_peers(self, executor):
         """
-        Wait until the command publisher and the odom subscribers are matched, and have been
-        for DISCOVERY_SETTLE.
-
-        The plant sees only its own matches: a controller that started after the recorder may
-        not have discovered it yet (Fast DDS announces a participant every few seconds), and
-        what it published before that would be missing from the bag. The settle time covers
-        one announcement period.
+        Wait until the graph is matched (quad_sim.readiness: every node of it has matched
+        every peer it talks to, both ways; the plant's own minimum is the command publisher
+        and wait_subscribers odom subscribers), at most MATCH_TIMEOUT; log the wait.
         """
-        deadline = time.monotonic() + MATCH_TIMEOUT
-        need = self.vals['wait_subscribers']
-        since = None
+        # the first log line of a process costs 0.08 s here (rclpy's logger and /rosout set
+        # up): paid while discovery goes on, not between the match and step 0
+        self.get_logger().info('waiting for the graph to match')
+        t0 = time.monotonic()
+        deadline = t0 + MATCH_TIMEOUT
         while True:
-            matched = (self.sub_cmd.get_publisher_count() >= 1
-                       and self.pub_odom.get_subscription_count() >= need)
-            now = time.monotonic()
-            since = (since or now) if matched else None
-            if matched and now - since >= DISCOVERY_SETTLE:
-                return
-            if not matched and now > deadline:
-                raise PeerSilent(
-                    f'no peers after {MATCH_TIMEOUT:.0f} s: rotor_cmd publishers '
-                    f'{self.sub_cmd.get_publisher_count()}, odom subscribers '
-                    f'{self.pub_odom.get_subscription_count()} (need {need})')
-            executor.spin_once(timeout_sec=0.05)
+            why = self.judge.waiting_for()
+            if not why:
+                break
+            if time.monotonic() > deadline:
+                raise PeerSilent(f'the graph is not matched after {MATCH_TIMEOUT:.0f} s: '
+                                 f'waiting for {why}')
+            executor.spin_once(timeout_sec=READY_POLL)
+        self.judge.close()
+        self.get_logger().info(f'step 0 now: the graph is matched ({time.monotonic() - t0:.3f} s '
+                               'of waiting)')
 
     def run_lockstep(self, executor):
         """Run the lockstep loop until duration (or forever)."""
@@ -383,6 +384,7 @@ def _make_node(stop):
 def _run(node, executor, stop):
     """Wait for the peers, fly (lockstep or real time), flush and report."""
     try:
+        node.warm_up()   # the kernels load while discovery goes on, not at step 0
         node.wait_peers(executor)
         t0 = time.monotonic()
         if node.vals['lockstep']:

@@ -31,6 +31,7 @@ from quad_sim.bag import BagError, BagWriter, qos_profile_yaml
 from quad_sim.cli import EXIT_FAIL, EXIT_USAGE, signal_name
 from quad_sim.config import ConfigError, ParamSpec, validate
 from quad_sim.log_time import LogClock
+from quad_sim.readiness import Announcer
 from quad_sim.ros_common import (current_values, DATA_QOS, declare_specs, deserialize_checked,
                                  LATCHED_QOS, message_class, run_node, SimTime, spin_batched)
 
@@ -94,6 +95,10 @@ class RecorderNode(Node):
             self.subs.append(self.create_subscription(
                 message_class(mtype), name, self._make_cb(cid, full, rule), qos, raw=True))
         self.sim_time = SimTime(self)  # use_sim_time: fed from the /clock recording
+        # readiness (quad_sim.readiness): no minimum of its own (the graph's judge wants a
+        # publisher of every topic it records that a node of the graph publishes), until the
+        # first /clock
+        self.announcer = Announcer(self, {}, lambda: self.writer.counts.get('/clock', 0) > 0)
 
     def _log_time(self, topic, rule, data):
         """Return the log time [ns] of a message (quad_sim.log_time decides)."""

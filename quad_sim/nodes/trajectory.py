@@ -25,6 +25,7 @@ from quad_sim.cli import EXIT_USAGE
 from quad_sim.config import ConfigError, config_path, defaults, ParamSpec, PLANT_SPECS, validate
 from quad_sim.frames import euler_to_quat, step_time, steps_of
 from quad_sim.messages import reference_msg, WORLD_FRAME
+from quad_sim.readiness import Announcer
 from quad_sim.ros_common import (CdrTemplate, current_values, DATA_QOS, declare_specs,
                                  flush_publishers, LATCHED_QOS, run_node, set_stamp, SimTime,
                                  spin_batched)
@@ -115,6 +116,8 @@ class TrajectoryNode(Node):
         self._publish_path(v['path_period'])
         self._chunk = self._chunk_template()
         self._publish_chunk()
+        # readiness (quad_sim.readiness): no minimum of its own, until the first /clock
+        self.announcer = Announcer(self, {}, lambda: self.clocks > 0)
 
     def _rows(self, k0, n):
         rows = np.empty((n, N_REF))

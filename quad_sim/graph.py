@@ -42,7 +42,12 @@ MODULES = {
 EXIT_MEANING = {EXIT_USAGE: 'bad parameters', EXIT_SILENT: 'a peer went silent',
                 EXIT_DIVERGED: 'the vehicle diverged'}
 EXIT_SIGNAL_BASE = 128  # stopped by signal N: exit 128 + N (the shell's convention)
-POLL_PERIOD = 0.05      # [s] wall time between checks of the processes
+# [s] wall time between checks of the processes while nothing happens; an exit, the
+# recorder's stopping line and a signal wake the check at once (Graph.changed)
+POLL_PERIOD = 0.05
+# [s] wall time between checks of the processes being stopped: a clean stop takes about
+# 0.1 s here, and a check is one wait4 per process
+STOP_POLL = 0.005
 RECORDER_START_TIMEOUT = 30.0  # [s] wall time for bag_recorder to open its bag
 READY_TIMEOUT = 120.0  # [s] wall time for the controller and the generator to say they are ready
 # [s] wall time a node gets to stop after SIGINT before it is killed: a node waits up to 5 s
@@ -227,6 +232,7 @@ class Graph:
         self.shm = {n: set() for n in NODES}  # Fast DDS files each node uses (shm_of)
         self._shm_noted = -math.inf
         self._echo = threading.Lock()
+        self.changed = threading.Event()   # a node exited or the recorder is stopping
 
     def start(self, name):
         """Start one node process."""
@@ -250,6 +256,9 @@ class Graph:
                 with self._echo:  # one write per line: the nodes' lines never interleave
                     sys.stderr.write(f'[{name}] {line}\n')
                     sys.stderr.flush()
+            if self.recorder_stopping is not None:
+                self.changed.set()
+        self.changed.set()   # its output ended: it exited (or closed it)
 
     def poll(self, name):
         """Return the exit code of a node (None while it runs), keeping its peak memory."""
@@ -339,7 +348,7 @@ class Graph:
         end = time.monotonic() + timeout
         for n in names:
             while self.poll(n) is None and time.monotonic() < end:
-                time.sleep(0.02)
+                time.sleep(STOP_POLL)
             if self.poll(n) is None:
                 try:
                     os.killpg(self.procs[n].pid, signal.SIGKILL)
@@ -349,9 +358,13 @@ class Graph:
                     time.sleep(0.01)
 
     def stop_all(self):
-        """Stop every process: producers first, the recorder last (so it drains)."""
-        self.stop([n for n in ('plant_sim', 'bsmc_controller', 'trajectory_generator')])
-        self.stop(['bag_recorder'])
+        """
+        Stop every process at once: the producers flush and leave, and the recorder drains
+        until they are gone (or its drain times out), so it need not wait for them to be
+        stopped first (stopping them before it cost their whole stop, 0.5 s here).
+        """
+        self.stop([n for n in ('plant_sim', 'bsmc_controller', 'trajectory_generator',
+                               'bag_recorder')])
 
     def last_lines(self, name, n=3):
         """Return the last lines a node printed."""
@@ -402,6 +415,7 @@ def run_graph(run, node_params, bag_path, domain_id=None, quiet=False):
 
     def on_signal(signum, frame):
         stopping['sig'] = signum
+        graph.changed.set()
     old = {s: signal.signal(s, on_signal) for s in (signal.SIGINT, signal.SIGTERM)}
     code, message = EXIT_OK, ''
     try:
@@ -467,7 +481,8 @@ def run_graph(run, node_params, bag_path, domain_id=None, quiet=False):
                     message = f'{what}; stopped every node'
                 break
             graph.note_shm()
-            time.sleep(POLL_PERIOD)
+            graph.changed.wait(POLL_PERIOD)
+            graph.changed.clear()
     finally:
         graph.stop_all()
         removed = graph.remove_shm_of_killed()

@@ -27,6 +27,10 @@ LATCHED_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=100,
                          durability=DurabilityPolicy.TRANSIENT_LOCAL)
 ROTOR_NAMES = ['rotor_1', 'rotor_2', 'rotor_3', 'rotor_4']
 MATCH_TIMEOUT = 10.0  # [s] wall time to wait for discovery of peers
+# [s] wall time an idle node's spin waits before it looks at its StopFlag again: a signal's
+# handler runs only when the spin returns to Python, so this is how late a stop begins
+# (0.1 s made the graph's stop wait up to 0.1 s per node; an idle wake-up costs microseconds)
+STOP_LOOK = 0.02
 
 _TYPES = {
     'float': ParameterType.PARAMETER_DOUBLE,
@@ -178,7 +182,7 @@ def init_ros(args=None):
     return StopFlag()
 
 
-def spin_until_stopped(executor, stop, period=0.1):
+def spin_until_stopped(executor, stop, period=STOP_LOOK):
     """Spin the executor until the StopFlag is set or the context shuts down."""
     import rclpy
     while not stop.is_set and rclpy.ok():
@@ -201,7 +205,7 @@ def spin_batched(executor, stop, progress, period):
 
     import rclpy
     while not stop.is_set and rclpy.ok():
-        executor.spin_once(timeout_sec=0.1)
+        executor.spin_once(timeout_sec=STOP_LOOK)
         spin_ready(executor, progress)
         time.sleep(period)
 
@@ -443,6 +447,21 @@ def message_class(mtype):
         return getattr(mod, parts[2])
     except (ImportError, AttributeError):
         return None
+
+
+def exit_process(code):
+    """
+    End a node process with code now that run_node has returned: its node is destroyed (with
+    it the DDS participant, which tells the peers it is gone and removes its shared-memory
+    files) and rclpy shut down (the log flushed), and the files it wrote are closed; what is
+    left is the interpreter's teardown of its modules (numba's, rclpy's), which took 0.3 to
+    1 s per process here (measured: controller 0.98 s, trajectory generator 0.29 s from the
+    end of main() to the process gone, niced on a loaded 2-core machine) and which the graph's
+    stop waited for, so it is skipped (os._exit after flushing stdout and stderr).
+    """
+    sys.stdout.flush()
+    sys.stderr.flush()
+    os._exit(code)
 
 
 def run_node(name, make_node, run, exits, finish=None, args=None):

@@ -415,4 +415,5 @@ def main(args=None):
 
 
 if __name__ == '__main__':
-    sys.exit(main())
+    from quad_sim.ros_common import exit_process
+    exit_process(main())

@@ -8,9 +8,9 @@ stamp [ns] (header.stamp, Clock.clock, controller_state's stamp_s field), everyt
 (a node on the wall clock) is logged at that clock too and reported. Chunks are flushed at
 least every simulated second, so a killed recorder loses at most about one second;
 SIGINT/SIGTERM print "bag_recorder: stopping on SIGTERM ..." at once (quad_bringup stops the
-run when it reads it), drain what DDS still holds (until nothing arrives for drain_time and
-the producers are gone or the per-step topics whole, at most drain_max) and close the bag
-properly (summary, metadata.yaml).
+run when it reads it), drain what DDS still holds (until the producers are gone, or, while a
+killed one's publishers linger, until nothing arrives for drain_time and the per-step topics
+are whole; at most drain_max) and close the bag properly (summary, metadata.yaml).
 
 Exit codes: 0 stopped and the bag closed, 1 a disk write failed during the run (one line
 naming the file and the cause; the bag is left unfinished and is recovered up to the last
@@ -33,7 +33,8 @@ from quad_sim.config import ConfigError, ParamSpec, validate
 from quad_sim.log_time import LogClock
 from quad_sim.readiness import Announcer
 from quad_sim.ros_common import (current_values, DATA_QOS, declare_specs, deserialize_checked,
-                                 LATCHED_QOS, message_class, run_node, SimTime, spin_batched)
+                                 LATCHED_QOS, message_class, run_node, SimTime, spin_batched,
+                                 spin_ready)
 
 NODE_NAME = 'bag_recorder'
 # how a topic's log time is chosen (quad_sim.log_time): at its simulation-time stamp (the
@@ -65,6 +66,9 @@ REC_SPECS = (
               0.0, 3600.0),
 )
 BATCH_PERIOD = 0.01  # [s] wall time between bursts of taking messages (they queue in DDS)
+# [s] wall time between looks at the producers while draining (their leaving is a graph event,
+# which wakes no spin): the drain ends at most this long after the last one left
+DRAIN_LOOK = 0.01
 
 
 class RecorderNode(Node):
@@ -146,20 +150,27 @@ class RecorderNode(Node):
 
     def drain(self, executor):
         """
-        Take what DDS still holds, for at most drain_max [s]: until nothing has arrived for
-        drain_time [s] and nothing more can come, because every publisher of a recorded data
-        topic is gone (a producer stops only after its reliable publishers were acknowledged,
-        or gave up) or the per-step topics are whole (caught_up). A quiet spell alone is not
-        enough: a sample dropped by an overflowing shared-memory port comes again only at its
-        writer's next heartbeat, and a loaded 2-core machine showed the bag of a SIGTERMed
-        recorder with /rotor_speeds 350 steps behind /odom after a 0.5 s quiet drain.
+        Take what DDS still holds, for at most drain_max [s]: until every publisher of a
+        recorded data topic is gone and what came before is taken (a producer leaves only
+        after its reliable publishers were acknowledged, so everything it sent is here, or it
+        gave up: nothing more can come, and nothing is waited for), or, while a publisher
+        is still matched (a killed producer's stays until its lease ends), until nothing has
+        arrived for drain_time [s] and the per-step topics are whole (caught_up). A quiet
+        spell alone is not enough: a sample dropped by an overflowing shared-memory port comes
+        again only at its writer's next heartbeat, and a loaded 2-core machine showed the bag
+        of a SIGTERMed recorder with /rotor_speeds 350 steps behind /odom after a 0.5 s quiet
+        drain.
         """
         end = time.monotonic() + self.drain_max
         while time.monotonic() < end and self.write_error is None:
-            if (time.monotonic() - self.last_rx_wall >= self.drain_time
-                    and (self.producers_gone() or self.caught_up())):
+            spin_ready(executor, lambda: self.received)
+            if self.producers_gone():
+                spin_ready(executor, lambda: self.received)
                 return
-            executor.spin_once(timeout_sec=0.05)
+            if (time.monotonic() - self.last_rx_wall >= self.drain_time
+                    and self.caught_up()):
+                return
+            executor.spin_once(timeout_sec=DRAIN_LOOK)
 
     def producers_gone(self):
         """Return True if no publisher is left on any recorded topic but /parameter_events."""
@@ -248,4 +259,5 @@ def main(args=None):
 
 
 if __name__ == '__main__':
-    sys.exit(main())
+    from quad_sim.ros_common import exit_process
+    exit_process(main())

@@ -3,6 +3,7 @@ Benchmark of the lockstep simulation, printed in one run:
 
     python -m quad_bsmc.apps.bench                 # core loop, then a 10 s graph run
     python -m quad_bsmc.apps.bench --duration 20 --repeat 3
+    python -m quad_bsmc.apps.bench --part step       # only (2) against its floor
     python -m quad_bsmc.apps.bench --part startstop  # only (4)
 
 Figures: (1) the core closed loop (plant + BSMC at 1 kHz, quad_bsmc.closed_loop.run_loop) on
@@ -10,7 +11,9 @@ the 50 s circle, in steps/s and us/step, numba compilation excluded (warmed up f
 the ROS graph in lockstep at 1 kHz (quad_bringup: plant_sim, bsmc_controller,
 trajectory_generator and bag_recorder as four processes), as the plant's real-time factor of
 its stepping phase (its 'real-time factor' log line) and ms/step; (3) their ratio, i.e. how
-many times slower a step through the graph is than in-process; (4) start and stop of a short
+many times slower a step through the graph is than in-process, and the graph's step against
+the floor a step can approach, the round trip between two processes over DDS measured in the
+same run (quad_bsmc.apps.bench_pingpong); (4) start and stop of a short
 run, `quad_bringup --scenario circle --duration 1`: command to exit, command to step 0, the
 last step to the bag closed, to every process gone and to exit (wall, read from the lines the
 command prints as they come and from plant_sim's log stamps), each as a share of the whole and
@@ -36,6 +39,7 @@ import time
 import numpy as np
 
 from quad_bsmc import closed_loop
+from quad_bsmc.apps.bench_pingpong import round_trip
 from quad_bsmc import control_core as cc
 from quad_bsmc.controllers import default_params
 from quad_bsmc.run_setup import arrays
@@ -43,6 +47,7 @@ from quad_sim.config import defaults, PLANT_SPECS, VEHICLE_SPECS
 from quad_sim.scenarios import get_scenario
 
 SCENARIO = 'circle'
+PING_PONGS = 5000   # round trips of the floor (quad_bsmc.apps.bench_pingpong)
 _RTF = re.compile(r'done: (\d+) steps \(([\d.]+) s simulated\) in ([\d.]+) s wall, '
                   r'real-time factor ([\d.]+)')
 
@@ -214,21 +219,30 @@ def main(argv=None):
                     help='runs of each part; the best is printed (default 1)')
     ap.add_argument('--domain-id', type=int, default=100 + os.getpid() % 100,
                     help='ROS_DOMAIN_ID of the graph run (default 100 + pid %% 100)')
-    ap.add_argument('--part', choices=('all', 'startstop'), default='all',
-                    help='all figures (default) or only the start and stop of a short run')
+    ap.add_argument('--part', choices=('all', 'step', 'startstop'), default='all',
+                    help='all figures (default), only the graph step against the ping-pong '
+                    'floor, or only the start and stop of a short run')
     args = ap.parse_args(sys.argv[1:] if argv is None else argv)
     if not 0 <= args.domain_id <= 232 or args.duration <= 0 or args.repeat < 1:
         ap.error('need 0 <= --domain-id <= 232, --duration > 0 and --repeat >= 1')
     dt = defaults(PLANT_SPECS, ('vehicle.yaml',), ('plant_sim',))['plant.dt']
     if args.part == 'startstop':
         return startstop_part(args.domain_id)
-
-    core_rate, core_cpu, core_steps = bench_core(args.repeat)
-    print(f'core closed loop (plant + BSMC, {1 / dt:g} Hz, {SCENARIO} '
-          f'{core_steps * dt:g} s, run_loop): {core_rate:,.0f} steps/s, '
-          f'{1e6 / core_rate:.2f} us/step ({core_cpu:.3f} s CPU for {core_steps} steps)',
-          flush=True)
-
+    if args.part == 'all':
+        core_rate, core_cpu, core_steps = bench_core(args.repeat)
+        print(f'core closed loop (plant + BSMC, {1 / dt:g} Hz, {SCENARIO} '
+              f'{core_steps * dt:g} s, run_loop): {core_rate:,.0f} steps/s, '
+              f'{1e6 / core_rate:.2f} us/step ({core_cpu:.3f} s CPU for {core_steps} steps)',
+              flush=True)
+    env = dict(os.environ, ROS_DOMAIN_ID=str(args.domain_id))
+    env.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
+    try:
+        floor = round_trip(PING_PONGS, env)
+    except (RuntimeError, subprocess.SubprocessError) as exc:
+        print(f'ping-pong: failed: {exc}', file=sys.stderr)
+        return 1
+    print(f'ping-pong floor (two processes, Odometry -> JointState, DATA_QOS, EventsExecutor, '
+          f'{PING_PONGS} round trips): {floor * 1e3:.3f} ms', flush=True)
     try:
         rtf, steps, wall, total = bench_graph(args.duration, args.domain_id, args.repeat)
     except (RuntimeError, subprocess.TimeoutExpired) as exc:
@@ -239,6 +253,9 @@ def main(argv=None):
           f'{args.domain_id}): real-time factor {rtf:.2f}, {1e3 / graph_rate:.3f} ms/step, '
           f'{graph_rate:,.0f} steps/s ({wall:.2f} s stepping, {total:.1f} s with start-up '
           f'and shutdown)')
+    print(f'ratio graph step / ping-pong floor: {1 / graph_rate / floor:.2f}')
+    if args.part != 'all':
+        return 0
     print(f'ratio core / graph: {core_rate / graph_rate:,.0f}x (a step through the graph '
           f'takes {core_rate / graph_rate:,.0f} times the in-process step)')
     return startstop_part(args.domain_id)

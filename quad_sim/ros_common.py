@@ -452,16 +452,21 @@ def message_class(mtype):
 def exit_process(code):
     """
     End a node process with code now that run_node has returned: its node is destroyed (with
-    it the DDS participant, which tells the peers it is gone and removes its shared-memory
-    files) and rclpy shut down (the log flushed), and the files it wrote are closed; what is
-    left is the interpreter's teardown of its modules (numba's, rclpy's), which took 0.3 to
-    1 s per process here (measured: controller 0.98 s, trajectory generator 0.29 s from the
-    end of main() to the process gone, niced on a loaded 2-core machine) and which the graph's
-    stop waited for, so it is skipped (os._exit after flushing stdout and stderr).
+    it the DDS participant, which tells the peers it is gone) and rclpy shut down (the log
+    flushed), and the files it wrote are closed; what is left is the interpreter's teardown
+    of its modules (numba's, rclpy's), which took 0.3 to 1.2 s per process here (measured:
+    controller 0.39-1.24 s, trajectory generator 0.29 s from the end of main() to the process
+    gone, niced on a loaded 2-core machine) and which the graph's stop waited for. It is
+    skipped by the C library's exit() after flushing stdout and stderr (controller 0.11-0.18
+    s), which still runs the C++ static destructors: Fast DDS releases its handles on the
+    peers' shared-memory ports there, and os._exit, which skips them too (0.02 s), left the
+    peers' ports in /dev/shm when the process ended while they ran (test_faults_process:
+    the divergence and the disk-write failure).
     """
+    import ctypes
     sys.stdout.flush()
     sys.stderr.flush()
-    os._exit(code)
+    ctypes.CDLL(None).exit(code)
 
 
 def run_node(name, make_node, run, exits, finish=None, args=None):

@@ -259,7 +259,5 @@ def main(args=None):
 
 
 if __name__ == '__main__':
-    # not ros_common.exit_process: a recorder that ended that way while its peers ran (its
-    # disk write failed) left their Fast DDS shared-memory ports in /dev/shm
-    # (test_disk_write_failure_mid_run); its own teardown costs about 0.2 s here
-    sys.exit(main())
+    from quad_sim.ros_common import exit_process
+    exit_process(main())

@@ -359,12 +359,14 @@ class Graph:
 
     def stop_all(self):
         """
-        Stop every process at once: the producers flush and leave, and the recorder drains
-        until they are gone (or its drain times out), so it need not wait for them to be
-        stopped first (stopping them before it cost their whole stop, 0.5 s here).
+        Stop every process: the producers first, the recorder once they are gone (they left
+        after their messages were acknowledged, so its drain ends at once). Stopped together,
+        the recorder of a run whose controller was killed (its publishers linger, so the
+        recorder drains until a quiet spell) closed the bag before the plant, still noticing
+        its stop, had published its last applied rotor speeds (test_faults_process).
         """
-        self.stop([n for n in ('plant_sim', 'bsmc_controller', 'trajectory_generator',
-                               'bag_recorder')])
+        self.stop([n for n in ('plant_sim', 'bsmc_controller', 'trajectory_generator')])
+        self.stop(['bag_recorder'])
 
     def last_lines(self, name, n=3):
         """Return the last lines a node printed."""

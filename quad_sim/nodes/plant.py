@@ -52,7 +52,7 @@ from quad_sim.readiness import Judge
 from quad_sim.ros_common import (CdrTemplate, current_values, DATA_QOS, declare_specs,
                                  deserialize_checked, flush_publishers, MATCH_TIMEOUT,
                                  rotor_joint_template, rotor_joint_values, run_node, SimTime,
-                                 Stopped, Throttle)
+                                 STOP_LOOK, Stopped, Throttle)
 
 NODE_NAME = 'plant_sim'
 RUN_SPECS = (
@@ -307,7 +307,7 @@ class PlantNode(Node):
                     raise PeerSilent(
                         f'no rotor_cmd for t = {self.k * self.dt_ns * 1e-9:.3f} s within '
                         f'{timeout:g} s: silent node: {self.silent_peer()}')
-                executor.spin_once(timeout_sec=min(left, 0.5))
+                executor.spin_once(timeout_sec=min(left, STOP_LOOK))
             self.apply(self._cmd)
 
     def log_failsafe(self, change):

@@ -1,9 +1,10 @@
 """
 plant_sim: the quadrotor plant as a ROS 2 node.
 
-Lockstep (default): publish odom, /clock and the disturbance of step k (odom first: the
-controller's answer is what the step waits for, the others go out while it computes), wait for
-the rotor_cmd stamped with step k, publish the applied rotor speeds and integrate to step k+1.
+Lockstep (default): publish odom, the rotor speeds applied at step k-1, /clock and the
+disturbance of step k (odom first: the controller's answer is what the step waits for, the
+others go out while it computes), wait for the rotor_cmd stamped with step k and integrate to
+step k+1 (the last step's applied speeds go out before the final flush).
 Real-time mode: paced by the wall clock, the latest command is applied while it is fresh:
 received at most failsafe_stale ago (wall) and answering a state at most failsafe_stale old
 (simulated time; the answers a stalled controller gives to its backlog are counted as stale,
@@ -186,6 +187,7 @@ class PlantNode(Node):
         self._o_pub = np.zeros(N_ODOM)
         self._d = np.zeros(6)
         self._w = np.zeros(4)
+        self._speeds_due = None   # [ns] stamp of the applied speeds _w not yet published
         # outgoing messages as serialized templates (only stamps and values change)
         self._clock = CdrTemplate(Clock(), 'clock', ())
         self._odom = CdrTemplate(odom_msg(self._o, 0), 'header.stamp', ODOM_FIELDS)
@@ -231,8 +233,10 @@ class PlantNode(Node):
     # -- one step ------------------------------------------------------------------------
     def publish_state(self):
         """
-        Publish odom, /clock and the disturbance of the current step (it depends on the
-        time only); raise Diverged if the state blew up.
+        Publish odom, then the rotor speeds applied at the step before (publish_speeds),
+        /clock and the disturbance of the current step (it depends on the time only): the
+        controller's answer to odom is what the step waits for, the others go out while it
+        computes. Raise Diverged if the state blew up.
         """
         if self.stop is not None and self.stop.is_set:
             raise Stopped()
@@ -249,19 +253,29 @@ class PlantNode(Node):
         else:
             state_to_odom(self.s, self.model, self._o)
             self._odom.publish(self.pub_odom, t_ns, self._o.tolist())
+        self.publish_speeds()
         self.sim_time.set(t_ns)
         self._clock.publish(self.pub_clock, t_ns, ())
         wind_eval(self.wp, step_time(self.k, self.dt_ns), self._d)
         self._dist.publish(self.pub_dist, t_ns, self._d.tolist())
 
     def apply(self, w_cmd):
-        """Publish the applied rotor speeds of this step, then integrate to the next."""
-        t_ns = self.k * self.dt_ns
+        """
+        Integrate to the next step; the rotor speeds applied in this one are published after
+        the next odom (publish_state, or flush at the end), off the path from the command to
+        the next state.
+        """
         qm.applied_speeds(self.p, self.s, w_cmd, self._w)
-        self._speeds.publish(self.pub_speeds, t_ns,
-                             rotor_joint_values(self._w, self.vehicle.b_drag))
+        self._speeds_due = self.k * self.dt_ns
         qm.step(self.p, self.s, w_cmd, self._d, self.dt, self.vals['plant.substeps'])
         self.k += 1
+
+    def publish_speeds(self):
+        """Publish the rotor speeds applied at the last step, if not yet published."""
+        if self._speeds_due is not None:
+            self._speeds.publish(self.pub_speeds, self._speeds_due,
+                                 rotor_joint_values(self._w, self.vehicle.b_drag))
+            self._speeds_due = None
 
     def silent_peer(self):
         """Return the names of the nodes publishing rotor_cmd (or a hint if there are none)."""
@@ -370,7 +384,9 @@ class PlantNode(Node):
         return '' if self.vals['lockstep'] else f', max lateness {self.max_late:.4f} s'
 
     def flush(self, timeout=5.0):
-        """Wait until every subscriber acknowledged what was published."""
+        """Publish what is due (publish_speeds), wait until every subscriber acknowledged
+        what was published."""
+        self.publish_speeds()
         pubs = (self.pub_clock, self.pub_odom, self.pub_speeds, self.pub_dist, self.pub_truth)
         flush_publishers([p for p in pubs if p is not None], timeout)
 

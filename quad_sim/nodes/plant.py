@@ -102,8 +102,9 @@ RUN_DEFAULTS = {'duration': 0.0, 'lockstep': True, 'realtime_factor': 1.0,
                 'odom_noise.vel_std': 0.0, 'odom_noise.rate_std': 0.0, 'odom_noise.seed': 1,
                 'odom_delay': 0.0}
 PLANT_NODE_SPECS = VEHICLE_SPECS + PLANT_SPECS + RUN_SPECS
-# [s] wall time between looks at the graph's readiness before step 0 (a look is about 1 ms
-# of graph queries here); the plant also looks whenever an announcement comes
+# [s] wall time between looks at the graph's readiness before step 0 (a look is one graph
+# query per endpoint, 0.1 ms each measured here: 0.6 ms for the plant's six); the plant also
+# looks whenever an announcement comes
 READY_POLL = 0.01
 
 

@@ -1,9 +1,10 @@
 """
 plant_sim: the quadrotor plant as a ROS 2 node.
 
-Lockstep (default): publish odom, /clock and the disturbance of step k (odom first: the
-controller's answer is what the step waits for, the others go out while it computes), wait for
-the rotor_cmd stamped with step k, publish the applied rotor speeds and integrate to step k+1.
+Lockstep (default): publish odom, the rotor speeds applied at step k-1, /clock and the
+disturbance of step k (odom first: the controller's answer is what the step waits for, the
+others go out while it computes), wait for the rotor_cmd stamped with step k and integrate to
+step k+1 (the last step's applied speeds go out before the final flush).
 Real-time mode: paced by the wall clock, the latest command is applied while it is fresh:
 received at most failsafe_stale ago (wall) and answering a state at most failsafe_stale old
 (simulated time; the answers a stalled controller gives to its backlog are counted as stale,
@@ -29,7 +30,6 @@ Exit codes: 0 done, 2 bad parameters, 3 a peer went silent (lockstep timeout), 4
 """
 
 import math
-import sys
 import time
 
 import numpy as np
@@ -48,12 +48,16 @@ from quad_sim.disturbances import wind_array, wind_eval
 from quad_sim.frames import N_ODOM, state_to_odom, step_time, steps_of
 from quad_sim.messages import odom_msg
 from quad_sim.nodes.plant_spec import NODE_NAME, PLANT_NODE_SPECS, plant_defaults
+from quad_sim.readiness import Judge
 from quad_sim.ros_common import (CdrTemplate, current_values, DATA_QOS, declare_specs,
                                  deserialize_checked, flush_publishers, MATCH_TIMEOUT,
                                  rotor_joint_template, rotor_joint_values, run_node, SimTime,
-                                 Stopped, Throttle)
+                                 STOP_LOOK, Stopped, Throttle)
 
-DISCOVERY_SETTLE = 3.5  # [s] peers matched this long before step 0 (see wait_peers)
+# [s] wall time between looks at the graph's readiness before step 0 (a look is one graph
+# query per endpoint, 0.1 ms each measured here: 0.6 ms for the plant's six); the plant also
+# looks whenever an announcement comes
+READY_POLL = 0.01
 
 
 class PeerSilent(Exception):
@@ -109,6 +113,8 @@ class PlantNode(Node):
         self.sub_cmd = self.create_subscription(JointState, 'rotor_cmd', self._on_cmd, DATA_QOS,
                                                 raw=True)
         self.sim_time = SimTime(self)  # the plant is the clock: no /clock subscription
+        self.judge = Judge(self, {f'sub {self.sub_cmd.topic_name}': 1,
+                                  f'pub {self.pub_odom.topic_name}': vals['wait_subscribers']})
         self.stop = None          # StopFlag, set by main()
         self._cmd = None          # command for the current step (lockstep)
         # real time: the command watchdog; its clock starts at step 0 (run_realtime)
@@ -123,6 +129,7 @@ class PlantNode(Node):
         self._o_pub = np.zeros(N_ODOM)
         self._d = np.zeros(6)
         self._w = np.zeros(4)
+        self._speeds_due = None   # [ns] stamp of the applied speeds _w not yet published
         # outgoing messages as serialized templates (only stamps and values change)
         self._clock = CdrTemplate(Clock(), 'clock', ())
         self._odom = CdrTemplate(odom_msg(self._o, 0), 'header.stamp', ODOM_FIELDS)
@@ -168,8 +175,10 @@ class PlantNode(Node):
     # -- one step ------------------------------------------------------------------------
     def publish_state(self):
         """
-        Publish odom, /clock and the disturbance of the current step (it depends on the
-        time only); raise Diverged if the state blew up.
+        Publish odom, then the rotor speeds applied at the step before (publish_speeds),
+        /clock and the disturbance of the current step (it depends on the time only): the
+        controller's answer to odom is what the step waits for, the others go out while it
+        computes. Raise Diverged if the state blew up.
         """
         if self.stop is not None and self.stop.is_set:
             raise Stopped()
@@ -186,19 +195,29 @@ class PlantNode(Node):
         else:
             state_to_odom(self.s, self.model, self._o)
             self._odom.publish(self.pub_odom, t_ns, self._o.tolist())
+        self.publish_speeds()
         self.sim_time.set(t_ns)
         self._clock.publish(self.pub_clock, t_ns, ())
         wind_eval(self.wp, step_time(self.k, self.dt_ns), self._d)
         self._dist.publish(self.pub_dist, t_ns, self._d.tolist())
 
     def apply(self, w_cmd):
-        """Publish the applied rotor speeds of this step, then integrate to the next."""
-        t_ns = self.k * self.dt_ns
+        """
+        Integrate to the next step; the rotor speeds applied in this one are published after
+        the next odom (publish_state, or flush at the end), off the path from the command to
+        the next state.
+        """
         qm.applied_speeds(self.p, self.s, w_cmd, self._w)
-        self._speeds.publish(self.pub_speeds, t_ns,
-                             rotor_joint_values(self._w, self.vehicle.b_drag))
+        self._speeds_due = self.k * self.dt_ns
         qm.step(self.p, self.s, w_cmd, self._d, self.dt, self.vals['plant.substeps'])
         self.k += 1
+
+    def publish_speeds(self):
+        """Publish the rotor speeds applied at the last step, if not yet published."""
+        if self._speeds_due is not None:
+            self._speeds.publish(self.pub_speeds, self._speeds_due,
+                                 rotor_joint_values(self._w, self.vehicle.b_drag))
+            self._speeds_due = None
 
     def silent_peer(self):
         """Return the names of the nodes publishing rotor_cmd (or a hint if there are none)."""
@@ -208,30 +227,26 @@ class PlantNode(Node):
 
     def wait_peers(self, executor):
         """
-        Wait until the command publisher and the odom subscribers are matched, and have been
-        for DISCOVERY_SETTLE.
-
-        The plant sees only its own matches: a controller that started after the recorder may
-        not have discovered it yet (Fast DDS announces a participant every few seconds), and
-        what it published before that would be missing from the bag. The settle time covers
-        one announcement period.
+        Wait until the graph is matched (quad_sim.readiness: every node of it has matched
+        every peer it talks to, both ways; the plant's own minimum is the command publisher
+        and wait_subscribers odom subscribers), at most MATCH_TIMEOUT; log the wait.
         """
-        deadline = time.monotonic() + MATCH_TIMEOUT
-        need = self.vals['wait_subscribers']
-        since = None
+        # the first log line of a process costs 0.08 s here (rclpy's logger and /rosout set
+        # up): paid while discovery goes on, not between the match and step 0
+        self.get_logger().info('waiting for the graph to match')
+        t0 = time.monotonic()
+        deadline = t0 + MATCH_TIMEOUT
         while True:
-            matched = (self.sub_cmd.get_publisher_count() >= 1
-                       and self.pub_odom.get_subscription_count() >= need)
-            now = time.monotonic()
-            since = (since or now) if matched else None
-            if matched and now - since >= DISCOVERY_SETTLE:
-                return
-            if not matched and now > deadline:
-                raise PeerSilent(
-                    f'no peers after {MATCH_TIMEOUT:.0f} s: rotor_cmd publishers '
-                    f'{self.sub_cmd.get_publisher_count()}, odom subscribers '
-                    f'{self.pub_odom.get_subscription_count()} (need {need})')
-            executor.spin_once(timeout_sec=0.05)
+            why = self.judge.waiting_for()
+            if not why:
+                break
+            if time.monotonic() > deadline:
+                raise PeerSilent(f'the graph is not matched after {MATCH_TIMEOUT:.0f} s: '
+                                 f'waiting for {why}')
+            executor.spin_once(timeout_sec=READY_POLL)
+        self.judge.close()
+        self.get_logger().info(f'step 0 now: the graph is matched ({time.monotonic() - t0:.3f} s '
+                               'of waiting)')
 
     def run_lockstep(self, executor):
         """Run the lockstep loop until duration (or forever)."""
@@ -248,7 +263,7 @@ class PlantNode(Node):
                     raise PeerSilent(
                         f'no rotor_cmd for t = {self.k * self.dt_ns * 1e-9:.3f} s within '
                         f'{timeout:g} s: silent node: {self.silent_peer()}')
-                executor.spin_once(timeout_sec=min(left, 0.5))
+                executor.spin_once(timeout_sec=min(left, STOP_LOOK))
             self.apply(self._cmd)
 
     def log_failsafe(self, change):
@@ -311,7 +326,9 @@ class PlantNode(Node):
         return '' if self.vals['lockstep'] else f', max lateness {self.max_late:.4f} s'
 
     def flush(self, timeout=5.0):
-        """Wait until every subscriber acknowledged what was published."""
+        """Publish what is due (publish_speeds), wait until every subscriber acknowledged
+        what was published."""
+        self.publish_speeds()
         pubs = (self.pub_clock, self.pub_odom, self.pub_speeds, self.pub_dist, self.pub_truth)
         flush_publishers([p for p in pubs if p is not None], timeout)
 
@@ -325,6 +342,7 @@ def _make_node(stop):
 def _run(node, executor, stop):
     """Wait for the peers, fly (lockstep or real time), flush and report."""
     try:
+        node.warm_up()   # the kernels load while discovery goes on, not at step 0
         node.wait_peers(executor)
         t0 = time.monotonic()
         if node.vals['lockstep']:
@@ -355,4 +373,5 @@ def main(args=None):
 
 
 if __name__ == '__main__':
-    sys.exit(main())
+    from quad_sim.ros_common import exit_process
+    exit_process(main())

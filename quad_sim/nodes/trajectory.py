@@ -9,7 +9,6 @@ desired path for viewers. Parameters trajectory.kind and its shape parameters
 trajectory.<name> (units in the descriptors).
 """
 
-import sys
 
 import numpy as np
 import rclpy
@@ -26,6 +25,7 @@ from quad_sim.config import ConfigError, validate
 from quad_sim.frames import euler_to_quat, step_time, steps_of
 from quad_sim.messages import reference_msg, WORLD_FRAME
 from quad_sim.nodes.trajectory_spec import NODE_NAME, TRAJ_SPECS, trajectory_defaults
+from quad_sim.readiness import Announcer
 from quad_sim.ros_common import (CdrTemplate, current_values, DATA_QOS, declare_specs,
                                  flush_publishers, LATCHED_QOS, run_node, set_stamp, SimTime,
                                  spin_batched)
@@ -92,6 +92,8 @@ class TrajectoryNode(Node):
         self._publish_path(v['path_period'])
         self._chunk = self._chunk_template()
         self._publish_chunk()
+        # readiness (quad_sim.readiness): no minimum of its own, until the first /clock
+        self.announcer = Announcer(self, {}, lambda: self.clocks > 0)
 
     def _rows(self, k0, n):
         rows = np.empty((n, N_REF))
@@ -187,4 +189,5 @@ def main(args=None):
 
 
 if __name__ == '__main__':
-    sys.exit(main())
+    from quad_sim.ros_common import exit_process
+    exit_process(main())

@@ -23,9 +23,15 @@ all four nodes in it and every pair of endpoints matched both ways: the recorder
 everything from step 0 on, and nothing is waited for once it is so.
 """
 
-from quad_sim.cli import GRAPH_NODES
+from quad_sim.cli import GRAPH_NODES, Topic
 
 READY_TOPIC = 'ready'
+_READY_TYPE = 'diagnostic_msgs/msg/DiagnosticStatus'
+_READY_QOS = 'READY'   # reliable, transient local (_ready_qos())
+_READY_TEXT = 'readiness before the flight (quad_sim/readiness.py); not recorded'
+# the topic as the nodes' interface modules list it (quad_sim.cli.node_help, --help)
+READY_PUB = Topic(READY_TOPIC, _READY_TYPE, _READY_QOS, 'publishes', _READY_TEXT)
+READY_SUB = Topic(READY_TOPIC, _READY_TYPE, _READY_QOS, 'subscribes', _READY_TEXT)
 # [s] wall time between looks at a node's matches before its flight: a look costs one graph
 # query per endpoint (about 0.1 ms each here); 0.02 s adds at most that to the start
 LOOK_PERIOD = 0.02

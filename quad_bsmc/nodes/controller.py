@@ -23,7 +23,6 @@ the controller never publishes a non-finite or negative speed:
 import bisect
 import collections
 import math
-import sys
 
 import numpy as np
 import rclpy

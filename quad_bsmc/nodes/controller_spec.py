@@ -7,6 +7,7 @@ bsmc_controller's interface without ROS: its parameter specs and defaults, its t
 from quad_bsmc.controllers import CONTROLLER_NODE, CONTROLLER_SPECS, default_params
 from quad_sim.cli import EXIT_OK, EXIT_USAGE, node_help, Topic
 from quad_sim.config import defaults, PLANT_SPECS
+from quad_sim.readiness import READY_PUB
 
 NODE_SPECS = CONTROLLER_SPECS + (PLANT_SPECS[1],)   # plant.dt: the control period
 READ_ONLY = ('plant.dt',)
@@ -22,6 +23,7 @@ TOPICS = (
           'the state to answer: pose [m; world ENU], twist [m/s, rad/s; body FLU]'),
     Topic('reference', 'trajectory_msgs/msg/MultiDOFJointTrajectory', 'LATCHED', 'subscribes',
           'reference points, one per step (header.stamp + time_from_start)'),
+    READY_PUB,
 )
 SUMMARY = """\
 BSMC, SMC or BSC (parameter law): answers each odometry message with the rotor_cmd stamped

@@ -7,6 +7,7 @@ quad_sim.nodes.launch answers --help from here without importing rclpy.
 from quad_sim.cli import EXIT_DIVERGED, EXIT_OK, EXIT_SILENT, EXIT_USAGE, node_help, Topic
 from quad_sim.config import (config_path, defaults, load_yaml, ParamSpec, PLANT_SPECS,
                              VEHICLE_SPECS)
+from quad_sim.readiness import READY_SUB
 
 NODE_NAME = 'plant_sim'
 RUN_SPECS = (
@@ -80,6 +81,7 @@ TOPICS = (
     Topic('/clock', 'rosgraph_msgs/msg/Clock', 'DATA', 'publishes', 'simulation time t_k'),
     Topic('rotor_cmd', 'sensor_msgs/msg/JointState', 'DATA', 'subscribes',
           'commanded rotor speeds [rad/s], stamped with the state they answer'),
+    READY_SUB,
 )
 SUMMARY = """\
 The quadrotor plant. Lockstep (default): publish the state of step k, wait for the rotor_cmd

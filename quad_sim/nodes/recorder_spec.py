@@ -5,6 +5,7 @@ bag_recorder's interface without ROS: its parameter specs and defaults, the topi
 """
 
 from quad_sim.cli import EXIT_FAIL, EXIT_OK, EXIT_USAGE, node_help, Topic
+from quad_sim.readiness import READY_PUB
 from quad_sim.config import ParamSpec
 
 NODE_NAME = 'bag_recorder'
@@ -41,6 +42,7 @@ _AT = {STAMP: 'header.stamp', STATE_STAMP: 'data[0] (stamp_s)', CLOCK: 'its cloc
 RECORDED = tuple(Topic(name, mtype, qos, 'subscribes', f'logged at {_AT[rule]}')
                  for name, mtype, qos, rule in _RULES)
 LOG_TIME = {name: rule for name, _, _, rule in _RULES}
+TOPICS = RECORDED + (READY_PUB,)   # what --help lists: the recorded topics and readiness
 SUMMARY = """\
 Records the package's topics to a rosbag2 bag directory (MCAP storage), every log time in
 simulation time. SIGINT/SIGTERM: drain late messages (drain_time, at most drain_max), then
@@ -52,5 +54,5 @@ EXITS = (f'{EXIT_OK} bag closed, {EXIT_FAIL} a disk write or closing failed (bag
 
 def help_text():
     """Return bag_recorder --help."""
-    return node_help(NODE_NAME, SUMMARY, RECORDED, REC_SPECS, REC_DEFAULTS,
+    return node_help(NODE_NAME, SUMMARY, TOPICS, REC_SPECS, REC_DEFAULTS,
                      [s.name for s in REC_SPECS], EXITS)

@@ -5,6 +5,7 @@ its --help text (quad_sim.cli.node_help); the node (quad_sim.nodes.trajectory) d
 
 from quad_sim.cli import EXIT_OK, EXIT_USAGE, node_help, Topic
 from quad_sim.config import config_path, defaults, ParamSpec, PLANT_SPECS
+from quad_sim.readiness import READY_PUB
 from quad_sim.scenarios import load_scenarios
 from quad_sim.trajectories import SHAPES, TRAJ_KINDS
 
@@ -24,6 +25,7 @@ TOPICS = (
           'the whole path, one pose every path_period [s]'),
     Topic('/clock', 'rosgraph_msgs/msg/Clock', 'DATA', 'subscribes',
           'simulation time: a chunk goes out when it passes the middle of the previous one'),
+    READY_PUB,
 )
 SUMMARY = """\
 Publishes the reference of docs/MODEL.md 5 ahead of simulation time: chunks of `horizon`

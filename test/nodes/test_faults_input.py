@@ -692,7 +692,7 @@ BRINGUP_CASES = {
     'params_malformed': (_pf(_controller_file('    bsmc: {z: {k1: 1.0}\n')),
                          r'line \d+: malformed YAML: expected .*'),
     'params_unknown_key': (_pf(_controller_file('    bsmc:\n      z:\n        k9: 1.0\n')),
-                           r'bsmc\.z\.k9: unknown key'),
+                           r"bsmc\.z\.k9: unknown key \(did you mean 'bsmc\.z\.k2'\?\)"),
     'params_wrong_type': (_pf(_controller_file('    bsmc:\n      z:\n        k1: fast\n')),
                           r"bsmc\.z\.k1: expected a number \[m/s\^2\], got 'fast'"),
     'params_missing_value': (_pf(_controller_file('    bsmc:\n      z:\n        k1:\n')),

@@ -53,7 +53,7 @@ def test_interface_module_matches_the_node(node, tmp_path):
     obj = None
     try:
         obj, spec, specs = _make(node, ctx, tmp_path)
-        topics = spec.RECORDED if node == 'bag_recorder' else spec.TOPICS
+        topics = spec.TOPICS
         declared = [n for n in obj._parameters if n not in IMPLICIT_PARAMETERS]
         assert declared == [s.name for s in specs]
         want = {(t.direction, _full(t.name), t.type) for t in topics}

@@ -6,10 +6,11 @@ One step follows docs/MODEL.md 2.8: z -> U1 (and U1_bar), x/y -> Ux, Uy, desired
 clamps, third-order command filter, attitude -> U2..U4, allocation -> rotor speeds.
 
 Data passed as arrays (index constants below) so that a batch of vehicles runs the same code:
-    c   controller constants (N_C,), built by quad_bsmc.controllers.pack_config()
+    c   controller constants (N_C,), built by quad_bsmc.controllers.pack_config(); the
+        mass estimator's parameters at C_EP (quad_bsmc.laws.ESTIMATORS, docs/MODEL.md 2.10)
     g   gains laws.GAIN_SHAPE: rows x, y, z, phi, theta, psi; each law fills the columns of
         its gain table (quad_bsmc.laws.<law>.GAINS), the others are zero
-    mem controller memory (N_MEM,): filter states and last rotor command
+    mem controller memory (N_MEM,): filter states, last rotor command, mass estimator state
     meas measured state (12,): position [m; ENU], velocity [m/s; ENU], ZYX Euler angles [rad],
         body rates [rad/s; FLU]
     ref reference (12+,): see quad_sim.trajectories (R_*)
@@ -22,14 +23,18 @@ see quad_sim.model.
 import numpy as np
 from numba import njit
 
-from quad_bsmc.laws import channel_law
+from quad_bsmc.laws import (channel_law, estimator_reset, estimator_step, N_EST_PARAMS,
+                            N_EST_STATE)
 from quad_bsmc.mixer import allocate_scalar
 from quad_sim.rotors import mix_scalar
 
 (C_LAW, C_MHAT, C_G, C_L, C_K, C_B, C_JR, C_IXX, C_IYY, C_IZZ, C_AX, C_AY, C_AZ, C_WMAX,
  C_DT, C_TILT, C_COSMIN, C_U1MINF, C_EPS, C_WF, C_REFDER, C_XYTHR, C_DRAG, C_CROSS,
  C_ALLOC) = range(25)
-N_C = 25
+C_EST = 25     # mass estimator id (quad_bsmc.laws.ESTIMATORS; 0: none, m_hat = C_MHAT)
+C_EP = 26      # its parameters (N_EST_PARAMS)
+N_C = C_EP + N_EST_PARAMS
+EST_NONE = 0
 REFDER_FILTER, REFDER_ZERO = 0, 1
 XYTHR_EQ, XYTHR_ACTUAL = 0, 1
 
@@ -37,7 +42,9 @@ M_INIT = 0
 M_FPHI = 1     # filtered phi_d: value, rate, acceleration
 M_FTHETA = 4   # filtered theta_d: value, rate, acceleration
 M_WPREV = 7    # last rotor command (4) [rad/s]
-N_MEM = 11
+M_EST_ID = 11  # id of the estimator whose state M_EST holds (0: none started)
+M_EST = 12     # mass estimator state (N_EST_STATE), the estimate first [kg]
+N_MEM = M_EST + N_EST_STATE
 
 O_U = 0        # desired U1 [N], U2, U3, U4 [N m] (before allocation)
 O_W = 4        # rotor speed command [rad/s] (4)
@@ -51,11 +58,12 @@ O_UX = 19      # virtual control Ux [-]
 O_UY = 20      # virtual control Uy [-]
 O_U1BAR = 21   # U1 used by the x/y laws [N]
 O_UA = 22      # allocated U1 [N], U2, U3, U4 [N m] (re-mixed from the rotor command)
-N_OUT = 26
+O_MHAT = 26    # model mass m_hat used this step [kg] (told, or estimated: docs/MODEL.md 2.10)
+N_OUT = 27
 OUT_LABELS = ('u1', 'u2', 'u3', 'u4', 'w1_cmd', 'w2_cmd', 'w3_cmd', 'w4_cmd', 'phi_d',
               'theta_d', 'phi_f', 'theta_f', 's_x', 's_y', 's_z', 's_phi', 's_theta', 's_psi',
               'saturated', 'ux', 'uy', 'u1_bar', 'u1_alloc', 'u2_alloc', 'u3_alloc',
-              'u4_alloc')
+              'u4_alloc', 'mass_hat')
 
 
 @njit(cache=True, error_model='numpy', inline='always')
@@ -108,12 +116,21 @@ def control_step(c, g, mem, meas, ref, out):
     """
     Compute one control step (docs/MODEL.md 2.8) and write the results into out (N_OUT,).
 
-    mem is updated (command filter, last rotor command).
+    mem is updated (command filter, last rotor command, mass estimate). With an estimator
+    (c[C_EST] > 0) the model mass is its estimate, started at c[C_MHAT] on the first step
+    (and after a reset, or a change of estimator) and advanced after the allocation, for the
+    next step (docs/MODEL.md 2.10).
     """
     law = int(c[C_LAW])
     eps = c[C_EPS]
     cross = c[C_CROSS] > 0.5
     mhat = c[C_MHAT]
+    est = int(c[C_EST])
+    if est != EST_NONE:
+        if mem[M_EST_ID] != est:
+            estimator_reset(est, mem, M_EST, c, C_EP, mhat)
+            mem[M_EST_ID] = est
+        mhat = mem[M_EST]
     grav = c[C_G]
     k = c[C_K]
     tmax = 4.0 * k * c[C_WMAX] * c[C_WMAX]
@@ -219,3 +236,11 @@ def control_step(c, g, mem, meas, ref, out):
     out[O_UX] = ux
     out[O_UY] = uy
     out[O_U1BAR] = u1bar
+    out[O_MHAT] = mhat
+
+    # the model mass of the next step (docs/MODEL.md 2.10)
+    if est != EST_NONE:
+        tilt_now = cphi * cth
+        fdrag = c[C_AZ] * meas[5] if drag else 0.0
+        estimator_step(est, mem, M_EST, c, C_EP, s_z, (ua0 * tilt_now - fdrag) / mhat, ua0,
+                       tilt_now, meas[5], c[C_DT])

@@ -14,7 +14,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from quad_bsmc import control_core as cc
-from quad_bsmc.laws import GAIN_SHAPE, LAWS
+from quad_bsmc.laws import ESTIMATOR_OPTIONS, ESTIMATORS, estimator_of, GAIN_SHAPE, LAWS
 from quad_bsmc.laws.base import CHANNELS
 from quad_bsmc.mixer import ALLOC_MODES
 from quad_sim.config import (ConfigError, defaults, ParamSpec, validate, VEHICLE_SPECS)
@@ -33,6 +33,13 @@ def gain_specs():
                  for law in LAWS.values() for ch in CHANNELS for g in law.gains)
 
 
+def estimator_specs():
+    """Return the ParamSpecs of every knob of every mass estimator ('<estimator>.<knob>')."""
+    return tuple(ParamSpec(est.param(k), k.kind, f'{est.title}: {k.meaning}', k.unit, k.lo,
+                           k.hi)
+                 for est in ESTIMATORS.values() for k in est.knobs)
+
+
 OPTION_SPECS = (
     ParamSpec('law', 'str', 'control law', choices=tuple(LAWS)),
     ParamSpec('ctrl_mass', 'bool', 'controller knows the actual mass (else nominal_mass)'),
@@ -48,9 +55,15 @@ OPTION_SPECS = (
     ParamSpec('eps', 'float', 'boundary layer of sgn(s), 0 = pure sgn', '-', 0.0, 100.0),
     ParamSpec('compensate_drag', 'bool', 'controller cancels the linear drag'),
     ParamSpec('cross_term_cancel', 'bool', 'add +e1 to nu (docs/MODEL.md 2.6)'),
+    ParamSpec('mass_estimator', 'str', 'mass estimate fed to a law without its own '
+              '(docs/MODEL.md 2.10)', choices=ESTIMATOR_OPTIONS),
+    ParamSpec('mass_min', 'float', 'lower bound of the mass estimate (docs/MODEL.md 2.10)',
+              'kg', 0.01, 100.0),
+    ParamSpec('mass_max', 'float', 'upper bound of the mass estimate (docs/MODEL.md 2.10)',
+              'kg', 0.01, 100.0),
 )
 
-CONTROLLER_SPECS = OPTION_SPECS + gain_specs() + VEHICLE_SPECS
+CONTROLLER_SPECS = OPTION_SPECS + estimator_specs() + gain_specs() + VEHICLE_SPECS
 CONTROLLER_NODE = 'bsmc_controller'
 CONTROLLER_FILES = ('vehicle.yaml', 'controller.yaml')
 
@@ -82,8 +95,18 @@ def check_consistency(params):
     Return None if the parameter set is consistent, else a one-line reason.
 
     Each law's gains must pass its rule (quad_bsmc.laws.<law>.rule: a positive surface
-    slope / gains per channel, so that the error converges), whichever law is flown.
+    slope / gains per channel, so that the error converges), whichever law is flown; the
+    bounds of the mass estimate must be ordered, and a law with its own estimator takes no
+    other (mass_estimator: none).
     """
+    lo, hi = params.get('mass_min', 0.0), params.get('mass_max', math.inf)
+    if lo > hi:
+        return f'mass_min ({lo:g} kg) must not exceed mass_max ({hi:g} kg)'
+    law = params.get('law')
+    option = params.get('mass_estimator', 'none')
+    if law in LAWS and LAWS[law].estimator is not None and option != 'none':
+        return (f'mass_estimator: {option!r} cannot feed law {law!r}, which estimates the mass '
+                'itself (set mass_estimator: none)')
     for law in LAWS.values():
         why = law.check(params)
         if why:
@@ -116,6 +139,10 @@ def pack_config(params, dt):
     c[cc.C_DRAG] = 1.0 if params['compensate_drag'] else 0.0
     c[cc.C_CROSS] = 1.0 if params['cross_term_cancel'] else 0.0
     c[cc.C_ALLOC] = ALLOC_MODES[params['alloc']]
+    est = estimator_of(params['law'], params['mass_estimator'])
+    if est is not None:
+        c[cc.C_EST] = est.id
+        c[cc.C_EP:cc.C_EP + est.n_params] = est.pack(params)
     return c
 
 
@@ -169,8 +196,9 @@ class Controller:
         """
         Replace all parameters at once; on error nothing changes.
 
-        Memory (command filter, last rotor command) is kept, so a gain change mid-flight
-        does not reset the filter.
+        Memory (command filter, last rotor command, mass estimate) is kept, so a gain change
+        mid-flight resets neither the filter nor the estimate (a change of ctrl_mass or
+        nominal_mass does not tell an estimator anything; a change of estimator restarts it).
 
         :raises ConfigError: invalid or inconsistent parameters
         """
@@ -184,7 +212,7 @@ class Controller:
         self.g = gain_array(self.law, typed)
 
     def reset(self):
-        """Forget the command filter state and the last rotor command."""
+        """Forget the command filter state, the last rotor command and the mass estimate."""
         self.mem[:] = 0.0
 
     def update(self, t, meas, ref):

@@ -6,6 +6,12 @@ The registry of the control laws: the one place that names them (docs/EXTENDING.
     GAIN_SHAPE    (channels, columns) of the gain array every law's kernel reads
     channel_law   numba: channel_law(law id, g, i, e1, e1d, chi_dd, eps, cross) -> the law's
                   channel kernel on row i (control_core.control_step calls it six times)
+    ESTIMATORS    name -> Estimator (quad_bsmc.laws.base): the mass estimators, a law's own
+                  (Law.estimator) and those of the option mass_estimator, id 0 being none
+    ESTIMATOR_OPTIONS  the choices of mass_estimator ('none' and the estimators no law owns)
+    N_EST_STATE, N_EST_PARAMS  the memory and constant slots the largest estimator needs
+    estimator_reset, estimator_step  numba: the estimator of an id (generated, like
+                  channel_law; control_core.control_step calls them)
 
 Everything else reads these: the 'law' parameter's choices and the gain parameters
 (controllers), the GA genes and rules (apps/tune), the --law choices of the command lines,
@@ -17,7 +23,7 @@ from dataclasses import replace
 import numpy as np
 from numba import njit
 
-from quad_bsmc.laws import bsc, bsmc, smc
+from quad_bsmc.laws import absmc, bsc, bsmc, hover_thrust, smc
 from quad_bsmc.laws.base import CHANNELS, Law
 from quad_sim.config import ConfigError
 from quad_sim.dispatch import int_dispatch
@@ -42,6 +48,7 @@ LAWS = _registry(
     (0, bsmc.LAW),
     (1, smc.LAW),
     (2, bsc.LAW),
+    (3, absmc.LAW),
 )
 
 # the suite's tables and figures: the paper's Table 5 order (the baselines, then BSMC); a law
@@ -77,5 +84,64 @@ def _unknown_law(g, i, e1, e1d, chi_dd, eps, cross):
 channel_law = int_dispatch('channel_law', ('g', 'i', 'e1', 'e1d', 'chi_dd', 'eps', 'cross'),
                            [(v.id, v.channel) for v in LAWS.values()], _unknown_law)
 
-__all__ = ['CHANNELS', 'GAIN_SHAPE', 'Law', 'LAWS', 'N_GAIN_COLUMNS', 'REPORT_ORDER',
-           'channel_law', 'law']
+
+
+def _estimators(*entries):
+    """Return name -> Estimator from (id, Estimator) entries, ids > 0, names and ids unique."""
+    out = {}
+    for eid, est in entries:
+        if eid <= 0 or est.name in out or eid in [v.id for v in out.values()]:
+            raise ValueError(f'estimators: {est.name!r} or id {eid} registered twice or <= 0')
+        if est.name in LAWS and LAWS[est.name].estimator is not est:
+            raise ValueError(f'estimators: {est.name!r} is a law without this estimator')
+        out[est.name] = replace(est, id=eid)
+    return dict(sorted(out.items(), key=lambda kv: kv[1].id))
+
+
+# name -> Estimator; the id is what the packed constants carry (control_core.C_EST), 0 = none
+# (the model mass is the told one): never renumber or reuse one
+ESTIMATORS = _estimators(
+    (1, absmc.ADAPT),
+    (2, hover_thrust.KF),
+)
+_OWNED = {v.estimator.name for v in LAWS.values() if v.estimator is not None}
+if not _OWNED <= set(ESTIMATORS):
+    raise ValueError(f'laws: estimators {sorted(_OWNED - set(ESTIMATORS))} not registered')
+ESTIMATOR_OPTIONS = ('none',) + tuple(n for n in ESTIMATORS if n not in _OWNED)
+N_EST_STATE = max(v.n_state for v in ESTIMATORS.values())
+N_EST_PARAMS = max(v.n_params for v in ESTIMATORS.values())
+
+
+def estimator_of(law_name, option):
+    """
+    Return the Estimator that sets the model mass of a law (its own, else that of the option
+    mass_estimator), or None (the told mass).
+    """
+    own = LAWS[law_name].estimator
+    if own is not None:
+        return ESTIMATORS[own.name]
+    return None if option == 'none' else ESTIMATORS[option]
+
+
+@njit(error_model='numpy', inline='always')
+def _unknown_reset(st, i, p, j, m0):
+    """An estimator id nobody has: a NaN estimate, which the run's divergence test catches."""
+    st[i] = np.nan
+
+
+@njit(error_model='numpy', inline='always')
+def _unknown_step(st, i, p, j, s, w, u1, tilt, vz, dt):
+    """An estimator id nobody has: a NaN estimate."""
+    st[i] = np.nan
+    return np.nan
+
+
+estimator_reset = int_dispatch('estimator_reset', ('st', 'i', 'p', 'j', 'm0'),
+                               [(v.id, v.reset) for v in ESTIMATORS.values()], _unknown_reset)
+estimator_step = int_dispatch('estimator_step', ('st', 'i', 'p', 'j', 's', 'w', 'u1', 'tilt',
+                                                 'vz', 'dt'),
+                              [(v.id, v.step) for v in ESTIMATORS.values()], _unknown_step)
+
+__all__ = ['CHANNELS', 'ESTIMATOR_OPTIONS', 'ESTIMATORS', 'GAIN_SHAPE', 'Law', 'LAWS',
+           'N_EST_PARAMS', 'N_EST_STATE', 'N_GAIN_COLUMNS', 'REPORT_ORDER', 'channel_law',
+           'estimator_of', 'estimator_reset', 'estimator_step', 'law']

@@ -11,6 +11,20 @@ A law is one module of quad_bsmc.laws with:
     LAW       Law(...) bundling them
 Its default gains are its block '<name>:' in config/controller.yaml; quad_bsmc.laws registers
 it with its integer id.
+
+A law may also carry state the stateless channel kernel cannot: an Estimator (Law.estimator),
+its update hook on the controller's memory, that sets the model mass m_hat the thrust and the
+x/y laws use (docs/MODEL.md 2.10). The same shape serves the estimators a law without its own
+may be fed through the option mass_estimator (quad_bsmc.hover_thrust):
+    reset     numba kernel reset(st, i, p, j, m0): start the state st[i:i + n_state] at the
+              mass m0 [kg], the parameters at p[j:j + len(knobs)]
+    step      numba kernel step(st, i, p, j, s, w, u1, tilt, vz, dt) -> m_hat [kg], after the
+              allocation of each control step (arguments: control_core.control_step); the
+              estimate is always st[i] (ESTIMATE), inside [mass_min, mass_max] and finite
+    knobs     its parameters: Knob(name, column, unit, meaning, lo, hi), ROS parameter
+              '<estimator>.<knob>', value at p[j + column]
+    pack      pack(params) -> its parameter array, from the flat typed parameters (knobs,
+              mass_min, mass_max, vehicle.*)
 """
 
 from dataclasses import dataclass
@@ -69,6 +83,67 @@ class Gain:
         return self.unit.replace('{q}', CHANNEL_UNITS[channel])
 
 
+ESTIMATE = 0   # slot of the mass estimate [kg] in every estimator's state
+
+
+@dataclass(frozen=True)
+class Knob:
+    """
+    One parameter of an estimator: ROS parameter '<estimator>.<name>', typed and ranged.
+
+    :param name: parameter name after the estimator's prefix
+    :param column: its slot in the estimator's parameter array
+    :param unit: SI unit
+    :param meaning: what it sets (with its docs/MODEL.md section)
+    :param lo: lower bound (inclusive)
+    :param hi: upper bound (inclusive)
+    :param kind: 'float' or 'int'
+    """
+
+    name: str
+    column: int
+    unit: str
+    meaning: str
+    lo: float
+    hi: float
+    kind: str = 'float'
+
+
+@dataclass(frozen=True)
+class Estimator:
+    """
+    A mass estimator: state in the controller's memory, parameters in its constants (module
+    docstring).
+
+    :param name: parameter prefix ('absmc', 'kf')
+    :param title: short name in reports
+    :param doc: its docs/MODEL.md section
+    :param n_state: slots of its state (the estimate at ESTIMATE)
+    :param n_params: slots of its parameter array (its knobs, and the bounds and vehicle
+        constants pack() adds)
+    :param knobs: tuple of Knob
+    :param reset: numba reset(st, i, p, j, m0)
+    :param step: numba step(st, i, p, j, s, w, u1, tilt, vz, dt) -> m_hat
+    :param pack: pack(params) -> parameter array (len(knobs),)
+    :param id: integer id in the kernels (set by the registry, quad_bsmc.laws; 0 = none)
+    """
+
+    name: str
+    title: str
+    doc: str
+    n_state: int
+    n_params: int
+    knobs: tuple
+    reset: object
+    step: object
+    pack: object
+    id: int = -1
+
+    def param(self, knob):
+        """Return the ROS parameter name of a knob."""
+        return f'{self.name}.{knob.name}'
+
+
 @dataclass(frozen=True)
 class Law:
     """
@@ -82,6 +157,8 @@ class Law:
     :param rule: rule(k) -> bool array: the gains k = {name: array} give a converging channel
     :param rule_text: why a channel fails the rule; '{p}' stands for '<law>.<channel>'
     :param id: integer id in the kernels (set by the registry, quad_bsmc.laws)
+    :param estimator: its own Estimator (its update hook: the model mass is estimated), or
+        None (the model mass is the told one or that of the option mass_estimator)
     """
 
     name: str
@@ -92,6 +169,7 @@ class Law:
     rule: object
     rule_text: str
     id: int = -1
+    estimator: object = None
 
     @property
     def gain_names(self):

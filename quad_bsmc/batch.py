@@ -5,7 +5,7 @@ Each vehicle runs exactly the step sequence of quad_bsmc.closed_loop.run_loop wi
 odometry (no noise, no delay), on the same numba kernels (quad_sim.model, quad_sim.frames,
 quad_sim.trajectories, quad_sim.disturbances, quad_bsmc.control_core), per step k:
 
-    diverged? -> stop;  t = k dt;  wind_eval;  state_to_odom -> odom_to_state;
+    diverged? -> stop;  t = k dt;  mass_schedule;  wind_eval;  state_to_odom -> odom_to_state;
     traj_eval + yaw_roundtrip;  control_step;  applied_speeds;  (accumulate);  RK4 step
 
 Nothing is logged: per vehicle only the running sums of the metrics of quad_bsmc.metrics
@@ -50,8 +50,12 @@ SAT_WEIGHT = 1e3     # rho: weight of the saturated-step fraction (docs/MODEL.md
 @njit(cache=True, error_model='numpy', _nrt=False)
 def _simulate_core(p, c, g, kind, tp, wp, dt, dt_ns, substeps, n_steps, s, div_angle,
                    div_pos, res, mem, out, o, meas, ref, d, w, w_cmd, work):
-    """Run the steps of simulate() on caller-provided state s and scratch arrays."""
+    """
+    Run the steps of simulate() on caller-provided state s and scratch arrays; p is a copy
+    (the scheduled mass changes are applied to it).
+    """
     model = int(p[qm.P_MODEL])
+    jm = 0
     e_x = e_y = e_z = e_phi = e_theta = e_psi = 0.0
     n_sat = 0
     w_max = 0.0
@@ -61,6 +65,7 @@ def _simulate_core(p, c, g, kind, tp, wp, dt, dt_ns, substeps, n_steps, s, div_a
             done = k
             break
         t = step_time(k, dt_ns)
+        jm = qm.mass_schedule(p, jm, t)
         wind_eval(wp, t, d)
         state_to_odom(s, model, o)
         odom_to_state(o, meas)
@@ -118,10 +123,10 @@ def simulate(p, c, g, kind, tp, wp, dt, dt_ns, substeps, n_steps, s0, div_angle,
     :param div_pos: position limit [m] of qm.diverged
     :param res: output row (N_RES,), see R_*
     """
-    _simulate_core(p, c, g, kind, tp, wp, dt, dt_ns, substeps, n_steps, s0.copy(), div_angle,
-                   div_pos, res, np.zeros(cc.N_MEM), np.zeros(cc.N_OUT), np.zeros(N_ODOM),
-                   np.zeros(12), np.zeros(N_REF), np.zeros(6), np.zeros(4), np.zeros(4),
-                   np.zeros((qm.N_WORK, qm.N_EXT)))
+    _simulate_core(p.copy(), c, g, kind, tp, wp, dt, dt_ns, substeps, n_steps, s0.copy(),
+                   div_angle, div_pos, res, np.zeros(cc.N_MEM), np.zeros(cc.N_OUT),
+                   np.zeros(N_ODOM), np.zeros(12), np.zeros(N_REF), np.zeros(6), np.zeros(4),
+                   np.zeros(4), np.zeros((qm.N_WORK, qm.N_EXT)))
 
 
 @njit(cache=True, error_model='numpy', parallel=True)
@@ -236,7 +241,8 @@ def setup(scenario, vehicle, plant_opts, ctrl_params, x0=None, duration=None):
     tpad[:len(tp)] = tp
     dur = scenario.duration if duration is None else duration
     substep = plant_opts['plant.dt'] / plant_opts['plant.substeps']
-    return RunSetup(p=vp.pack(plant_opts['plant.model'], substep), c=ctrl.c, law=scenario.law,
+    return RunSetup(p=vp.pack(plant_opts['plant.model'], substep, scenario.mass_changes),
+                    c=ctrl.c, law=scenario.law,
                     kind=int(kind), tp=tpad, wp=scenario.wind_arrays(),
                     n_steps=int(round(dur / dt)), dt=dt,
                     substeps=int(plant_opts['plant.substeps']),

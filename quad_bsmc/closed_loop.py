@@ -35,6 +35,8 @@ def run_loop_sensed(p, dt, dt_ns, substeps, c, g, kind, tp, wp, n_steps, s0, div
     state diverged at that step (it is not logged).
     """
     s = s0.copy()
+    pw = p.copy()   # the plant's constants with the scheduled mass changes applied
+    jm = 0
     mem = np.zeros(cc.N_MEM)
     out = np.zeros(cc.N_OUT)
     o = np.zeros(N_ODOM)
@@ -52,6 +54,7 @@ def run_loop_sensed(p, dt, dt_ns, substeps, c, g, kind, tp, wp, n_steps, s0, div
         if qm.diverged(s, div_angle, div_pos):
             return k
         t = step_time(k, dt_ns)
+        jm = qm.mass_schedule(pw, jm, t)
         wind_eval(wp, t, d)
         sensors.measure(s, model, std, o)
         sensors.delay_odom(dbuf, k, o, od)
@@ -59,7 +62,7 @@ def run_loop_sensed(p, dt, dt_ns, substeps, c, g, kind, tp, wp, n_steps, s0, div
         traj_eval(kind, tp, t, ref)
         ref[R_PSI] = yaw_roundtrip(ref[R_PSI])
         cc.control_step(c, g, mem, meas, ref, out)
-        qm.applied_speeds(p, s, out[cc.O_W:cc.O_W + 4], w)
+        qm.applied_speeds(pw, s, out[cc.O_W:cc.O_W + 4], w)
         log_t[k] = t
         log_meas[k] = meas
         if keep_truth:
@@ -73,7 +76,7 @@ def run_loop_sensed(p, dt, dt_ns, substeps, c, g, kind, tp, wp, n_steps, s0, div
         log_out[k] = out
         log_w[k] = w
         log_d[k] = d
-        qm.step(p, s, out[cc.O_W:cc.O_W + 4], d, dt, substeps)
+        qm.step(pw, s, out[cc.O_W:cc.O_W + 4], d, dt, substeps)
     return n_steps
 
 
@@ -95,8 +98,9 @@ def run(scenario, vehicle, plant_opts, ctrl_params, x0=None):
     """
     Run a scenario in-process.
 
-    :param scenario: quad_sim.scenarios.Scenario (its mass, law, tau_m, odom_noise and
-        odom_delay apply; the noise generator is seeded with odom_noise.seed at the start)
+    :param scenario: quad_sim.scenarios.Scenario (its mass, mass_changes, law, tau_m,
+        odom_noise and odom_delay apply; the noise generator is seeded with odom_noise.seed
+        at the start)
     :param vehicle: dict of 'vehicle.*' parameters
     :param plant_opts: dict of 'plant.*' parameters
     :param ctrl_params: dict of controller parameters (law and vehicle.* are overridden)
@@ -106,7 +110,8 @@ def run(scenario, vehicle, plant_opts, ctrl_params, x0=None):
     veh['vehicle.mass'] = scenario.mass
     veh['vehicle.tau_m'] = scenario.tau_m
     vp = qm.VehicleParams(**{k.split('.', 1)[1]: v for k, v in veh.items()})
-    p = vp.pack(plant_opts['plant.model'], plant_opts['plant.dt'] / plant_opts['plant.substeps'])
+    p = vp.pack(plant_opts['plant.model'], plant_opts['plant.dt'] / plant_opts['plant.substeps'],
+                scenario.mass_changes)
     dt = plant_opts['plant.dt']
     dt_ns = int(round(dt * 1e9))
     cp = dict(ctrl_params)

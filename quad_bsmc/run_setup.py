@@ -6,6 +6,7 @@ suite's graph runs give them to quad_sim.graph.run_graph.
 
 from quad_bsmc.controllers import check_consistency, CONTROLLER_SPECS, default_params
 from quad_sim.config import ConfigError, defaults, PLANT_SPECS, validate, VEHICLE_SPECS
+from quad_sim.model import MAX_MASS_CHANGES
 
 WAIT_SUBSCRIBERS = 2  # odom subscribers plant_sim waits for: the controller and the recorder
 
@@ -13,7 +14,8 @@ WAIT_SUBSCRIBERS = 2  # odom subscribers plant_sim waits for: the controller and
 def run_of(scn, params):
     """Return what run_info.yaml records of a run (quad_sim.graph.run_graph's run)."""
     return {'scenario': scn.name, 'law': params['bsmc_controller']['law'],
-            'mass': scn.mass, 'wind_scale': scn.wind_scale, 'duration': scn.duration}
+            'mass': scn.mass, 'wind_scale': scn.wind_scale, 'duration': scn.duration,
+            'mass_changes': [list(c) for c in scn.mass_changes]}
 
 
 def node_params(scn, overrides=None, source='', law=None, lockstep=True, realtime_factor=1.0,
@@ -56,6 +58,10 @@ def node_params(scn, overrides=None, source='', law=None, lockstep=True, realtim
     })
     for k, v in scn.odom_noise.items():
         plant_run['odom_noise.' + k] = int(v) if k == 'seed' else float(v)
+    pad = [(0.0, 0.0)] * (MAX_MASS_CHANGES - len(scn.mass_changes))
+    plant_run['mass_changes.count'] = len(scn.mass_changes)
+    plant_run['mass_changes.times'] = [t for t, _ in list(scn.mass_changes) + pad]
+    plant_run['mass_changes.masses'] = [m for _, m in list(scn.mass_changes) + pad]
     for k in ('amplitude', 'frequency', 'phase', 'gust_width', 'gust_x', 'gust_y', 'gust_z'):
         plant_run['wind.' + k] = wm[k]
     traj = {'trajectory.kind': scn.kind, 'duration': scn.duration,

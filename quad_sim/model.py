@@ -52,7 +52,13 @@ PLANT_MODELS = {'full': MODEL_FULL, 'paper': MODEL_PAPER}
 
 (P_M, P_G, P_L, P_K, P_B, P_JR, P_IXX, P_IYY, P_IZZ, P_AX, P_AY, P_AZ, P_WMAX, P_TAUM,
  P_MODEL) = range(15)
-N_P = 15
+# scheduled payload changes (docs/MODEL.md 5.8): their number, then (time [s], mass [kg])
+# pairs in time order; the mass holds from that time on, the inertia is unchanged
+P_NMC = 15
+P_MC = 16
+MAX_MASS_CHANGES = 4
+N_P = P_MC + 2 * MAX_MASS_CHANGES
+MASS_RANGE = (0.05, 100.0)   # [kg] range of a mass (vehicle.mass's, quad_sim.config)
 
 
 @dataclass(frozen=True)
@@ -83,20 +89,27 @@ class VehicleParams:
         """Return the field names in packing order."""
         return tuple(f.name for f in fields(cls))
 
-    def pack(self, model='full', substep=None):
+    def pack(self, model='full', substep=None, mass_changes=()):
         """
         Return the float array the numba kernels take.
 
         :param model: 'full' or 'paper' plant form
+        :param mass_changes: scheduled payload changes, (time [s], mass [kg]) pairs
+            (check_mass_changes; applied by mass_schedule)
         :param substep: the RK4 substep [s] it will be integrated with (plant.dt /
             plant.substeps); a motor lag tau_m shorter than substep / LAG_RK4_LIMIT is then
             packed as 0 (ideal motors): it has settled within the substep, and RK4 on it
             would be unstable (rotor speeds growing without bound)
         :return: array of shape (N_P,)
         """
-        p = np.empty(N_P)
+        p = np.zeros(N_P)
         p[:P_MODEL] = [getattr(self, n) for n in self.names()]
         p[P_MODEL] = PLANT_MODELS[model]
+        changes = check_mass_changes(mass_changes)
+        p[P_NMC] = len(changes)
+        for i, (t, m) in enumerate(changes):
+            p[P_MC + 2 * i] = t
+            p[P_MC + 2 * i + 1] = m
         if substep is not None and substep > LAG_RK4_LIMIT * p[P_TAUM]:
             p[P_TAUM] = 0.0
         return p
@@ -104,6 +117,50 @@ class VehicleParams:
     def hover_speed(self):
         """Return the rotor speed [rad/s] that holds a level vehicle still."""
         return hover_speed(self.mass, self.g, self.k_thrust)
+
+
+def check_mass_changes(changes, where='mass_changes'):
+    """
+    Return scheduled payload changes as a tuple of (time [s], mass [kg]) float pairs.
+
+    :raises ValueError: more than MAX_MASS_CHANGES, a non-finite or negative time, times not
+        increasing, a mass outside MASS_RANGE
+    """
+    out = []
+    for i, pair in enumerate(changes):
+        try:
+            if any(isinstance(v, bool) for v in pair):
+                raise TypeError
+            t, m = (float(v) for v in pair)
+        except (TypeError, ValueError, OverflowError):
+            raise ValueError(f'{where}[{i}]: expected (time [s], mass [kg])') from None
+        if not (np.isfinite(t) and t >= 0.0):
+            raise ValueError(f'{where}[{i}]: time {t!r} must be finite and >= 0 s')
+        if out and not t > out[-1][0]:
+            raise ValueError(f'{where}[{i}]: times must increase ({t:g} s after '
+                             f'{out[-1][0]:g} s)')
+        if not MASS_RANGE[0] <= m <= MASS_RANGE[1]:
+            raise ValueError(f'{where}[{i}]: mass {m!r} is outside [{MASS_RANGE[0]:g}, '
+                             f'{MASS_RANGE[1]:g}] kg')
+        out.append((t, m))
+    if len(out) > MAX_MASS_CHANGES:
+        raise ValueError(f'{where}: at most {MAX_MASS_CHANGES} changes, got {len(out)}')
+    return tuple(out)
+
+
+@njit(cache=True, error_model='numpy', inline='always')
+def mass_schedule(p, j, t):
+    """
+    Apply to p[P_M] the scheduled mass changes due at time t [s] from entry j on and return
+    the next entry not yet due (start with j = 0, call once per step before qm.step).
+
+    p is changed in place: run on a copy of the packed constants (the schedule stays in it).
+    """
+    n = int(p[P_NMC])
+    while j < n and p[P_MC + 2 * j] <= t:
+        p[P_M] = p[P_MC + 2 * j + 1]
+        j += 1
+    return j
 
 
 def hover_speed(mass, g, k_thrust):

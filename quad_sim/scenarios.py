@@ -12,11 +12,13 @@ from dataclasses import dataclass, field, replace
 
 from quad_sim.config import ConfigError, config_path, load_param_file, load_yaml
 from quad_sim.disturbances import wind_array
+from quad_sim.model import check_mass_changes
 from quad_sim.trajectories import trajectory_array
 
 SCENARIO_FILE = 'scenarios.yaml'
-SCENARIO_KEYS = ('trajectory', 'duration', 'mass', 'law', 'wind', 'tau_m', 'odom_noise',
-                 'odom_delay', 'description')
+SCENARIO_KEYS = ('trajectory', 'duration', 'mass', 'mass_changes', 'law', 'wind', 'tau_m',
+                 'odom_noise', 'odom_delay', 'description')
+ITEM_KEYS = ('scenario', 'params', 'law', 'mass')   # keys of a suite item
 NOISE_KEYS = ('pos_std', 'att_std', 'vel_std', 'rate_std', 'seed')
 CONTROLLER_FILE = 'controller.yaml'
 CONTROLLER_NODE = 'bsmc_controller'   # docs/INTERFACES.md
@@ -46,7 +48,9 @@ class Scenario:
     :param kind: trajectory kind ('setpoint', 'circle', 'figure8', 'helix')
     :param shape: trajectory shape parameters
     :param duration: simulated time [s]
-    :param mass: vehicle mass incl. payload [kg]
+    :param mass: vehicle mass incl. payload at take-off [kg]
+    :param mass_changes: scheduled payload changes of the plant, ((time [s], mass [kg]), ...)
+        in time order (docs/MODEL.md 5.8); nobody tells the controller
     :param law: a control law of config/controller.yaml ('bsmc', 'smc', 'bsc', ...)
     :param wind_scale: wind magnitude factor [-] (0 = calm)
     :param tau_m: motor time constant [s] (0 = ideal)
@@ -67,6 +71,7 @@ class Scenario:
     odom_noise: dict = field(default_factory=dict)
     odom_delay: float = 0.0
     description: str = ''
+    mass_changes: tuple = ()
 
     def with_(self, **changes):
         """Return a copy with some fields changed (None values are ignored)."""
@@ -154,6 +159,15 @@ def _build(path, name, body, trajs, wind_model, laws):
     noise = {k: _num(path, f'{key}.odom_noise.{k}', noise.get(k, 0.0), 0.0)
              for k in NOISE_KEYS}
     noise['seed'] = int(noise['seed'])
+    changes = body.get('mass_changes', [])
+    if not isinstance(changes, list) or not all(
+            isinstance(c, dict) and set(c) == {'t', 'mass'} for c in changes):
+        raise ConfigError(f'{path}: {key}.mass_changes: expected a list of {{t: s, mass: kg}}')
+    try:
+        changes = check_mass_changes([(c['t'], c['mass']) for c in changes],
+                                     f'{key}.mass_changes')
+    except ValueError as exc:
+        raise ConfigError(f'{path}: {exc}') from None
     t = trajs[tname]
     return Scenario(
         name=name, trajectory=tname, kind=t['kind'],
@@ -167,6 +181,7 @@ def _build(path, name, body, trajs, wind_model, laws):
         odom_noise=noise,
         odom_delay=_num(path, f'{key}.odom_delay', body.get('odom_delay', 0.0), 0.0, 1.0),
         description=str(body.get('description', '')),
+        mass_changes=changes,
     )
 
 
@@ -204,13 +219,16 @@ def load_suite(name, path=None):
     """
     Return the runs of a named suite (the file's suite: section) as a list of SuiteItem.
 
-    An item is a scenario name or {scenario: NAME, params: {controller parameter: value}};
-    the params are checked by the caller (they are controller parameters).
+    An item is a scenario name or {scenario: NAME, params: {controller parameter: value},
+    law: LAW or [LAW, ...], mass: kg or [kg, ...]}; law and mass (optional) replace the
+    scenario's, a list giving one run per value (every law with every mass); the params are
+    checked by the caller (they are controller parameters).
 
     :raises ConfigError: unknown suite, unknown scenario, malformed item, repeated run
     """
     path = path or config_path(SCENARIO_FILE)
     scns, data = load_scenarios(path)
+    laws = law_names()
     suites = data.get('suite')
     if not isinstance(suites, dict) or not suites:
         raise ConfigError(f'{path}: suite: missing or not a mapping')
@@ -228,22 +246,39 @@ def load_suite(name, path=None):
         for i, ent in enumerate(entries):
             if isinstance(ent, str):
                 ent = {'scenario': ent}
-            if not isinstance(ent, dict) or set(ent) - {'scenario', 'params'} or (
-                    'scenario' not in ent):
+            if not isinstance(ent, dict) or set(ent) - set(ITEM_KEYS) or 'scenario' not in ent:
                 raise ConfigError(f'{path}: {key}[{i}]: expected a scenario name or '
-                                  '{scenario: NAME, params: {...}}')
+                                  '{scenario: NAME, params: {...}, law: ..., mass: ...}')
             sname = ent['scenario']
             if not isinstance(sname, str) or sname not in scns:
                 raise ConfigError(f'{path}: {key}[{i}]: unknown scenario {sname!r}')
             params = ent.get('params') or {}
             if not isinstance(params, dict):
                 raise ConfigError(f'{path}: {key}[{i}].params: expected a mapping')
-            label = sname + ''.join(f'+{k}={_fmt(v)}' for k, v in sorted(params.items()))
-            if label in seen:
-                raise ConfigError(f'{path}: {key}[{i}]: {label} is already in the suite')
-            seen.add(label)
-            items.append(SuiteItem(group, scns[sname], dict(params), label))
+            for law, mass in _variants(path, f'{key}[{i}]', ent, laws):
+                label = (sname + (f'@{mass:g}kg' if mass is not None else '')
+                         + (f'/{law}' if law is not None else '')
+                         + ''.join(f'+{k}={_fmt(v)}' for k, v in sorted(params.items())))
+                if label in seen:
+                    raise ConfigError(f'{path}: {key}[{i}]: {label} is already in the suite')
+                seen.add(label)
+                items.append(SuiteItem(group, scns[sname].with_(law=law, mass=mass),
+                                       dict(params), label))
     return items
+
+
+def _variants(path, key, ent, laws):
+    """Return the (law or None, mass or None) pairs of a suite item's law: and mass:."""
+    def listed(name):
+        v = ent.get(name)
+        return [None] if v is None else (v if isinstance(v, list) and v else [v])
+    out_laws = listed('law')
+    for law in out_laws:
+        if law is not None and law not in laws:
+            raise ConfigError(f'{path}: {key}.law: {law!r} is not one of {", ".join(laws)}')
+    masses = [None if m is None else _num(path, f'{key}.mass', m, 0.05, 100.0)
+              for m in listed('mass')]
+    return [(law, m) for law in out_laws for m in masses]
 
 
 def _short(v):

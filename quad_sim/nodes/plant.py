@@ -25,6 +25,14 @@ for that step). With either on, ground_truth (nav_msgs/Odometry, same frames) ca
 state of the step, for the analysis; with both off odom is the true state and ground_truth is
 not published.
 
+Payload (docs/MODEL.md 5.8): the mass changes scheduled by mass_changes.* (the first
+mass_changes.count entries of .times and .masses) are applied at the first step whose time has
+reached theirs, as quad_bsmc.closed_loop applies a scenario's; vehicle.mass can also be set
+live (quad_param set plant_sim vehicle.mass 10.0), applied from the next step on, refused
+outside its range. Either changes the plant only (the inertia stays; the failsafe's hover
+speed stays that of the take-off mass); nobody tells the controller. Every other parameter is
+read-only.
+
 Exit codes: 0 done, 2 bad parameters, 3 a peer went silent (lockstep timeout), 4 diverged.
 """
 
@@ -34,6 +42,7 @@ import time
 
 import numpy as np
 from geometry_msgs.msg import AccelStamped
+from rcl_interfaces.msg import SetParametersResult
 from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
@@ -92,13 +101,22 @@ RUN_SPECS = (
               2**31 - 1),
     ParamSpec('odom_delay', 'float', 'transport delay of odom (rounded to whole steps)', 's',
               0.0, 1.0),
+    ParamSpec('mass_changes.count', 'int', 'scheduled payload changes in use', '-', 0,
+              qm.MAX_MASS_CHANGES),
+    ParamSpec('mass_changes.times', 'floats', 'times of the payload changes (increasing)', 's',
+              0.0, 1e7, size=qm.MAX_MASS_CHANGES),
+    ParamSpec('mass_changes.masses', 'floats', 'mass from each change on (unused entries: '
+              'any value)', 'kg', 0.0, qm.MASS_RANGE[1], size=qm.MAX_MASS_CHANGES),
 )
 RUN_DEFAULTS = {'duration': 0.0, 'lockstep': True, 'realtime_factor': 1.0,
                 'command_timeout': 5.0, 'failsafe_stale': 0.05, 'failsafe_grace': 0.5,
                 'failsafe_thrust': 0.9,
                 'wait_subscribers': 1, 'odom_noise.pos_std': 0.0, 'odom_noise.att_std': 0.0,
                 'odom_noise.vel_std': 0.0, 'odom_noise.rate_std': 0.0, 'odom_noise.seed': 1,
-                'odom_delay': 0.0}
+                'odom_delay': 0.0, 'mass_changes.count': 0,
+                'mass_changes.times': [0.0] * qm.MAX_MASS_CHANGES,
+                'mass_changes.masses': [0.0] * qm.MAX_MASS_CHANGES}
+LIVE = ('vehicle.mass',)   # the parameters that may change during a run
 PLANT_NODE_SPECS = VEHICLE_SPECS + PLANT_SPECS + RUN_SPECS
 DISCOVERY_SETTLE = 3.5  # [s] peers matched this long before step 0 (see wait_peers)
 
@@ -129,12 +147,21 @@ class PlantNode(Node):
         """Declare parameters, check them, create publishers and the command subscription."""
         super().__init__(NODE_NAME, **kwargs)
         declare_specs(self, PLANT_NODE_SPECS, plant_defaults(),
-                      read_only=[s.name for s in PLANT_NODE_SPECS])
+                      read_only=[s.name for s in PLANT_NODE_SPECS if s.name not in LIVE])
         vals = validate(PLANT_NODE_SPECS, current_values(self, PLANT_NODE_SPECS), 'parameters')
         self.vals = vals
         vp = qm.VehicleParams(**{s.name.split('.', 1)[1]: vals[s.name] for s in VEHICLE_SPECS})
         self.vehicle = vp
-        self.p = vp.pack(vals['plant.model'], vals['plant.dt'] / vals['plant.substeps'])
+        n_mc = vals['mass_changes.count']
+        try:
+            self.p = vp.pack(vals['plant.model'], vals['plant.dt'] / vals['plant.substeps'],
+                             list(zip(vals['mass_changes.times'][:n_mc],
+                                      vals['mass_changes.masses'][:n_mc])))
+        except ValueError as exc:
+            raise ConfigError(f'parameters: {exc}') from None
+        self._next_change = 0     # the next scheduled mass change (qm.mass_schedule)
+        self.add_on_set_parameters_callback(self._check_live)
+        self.add_post_set_parameters_callback(self._apply_live)
         if vp.tau_m > 0.0 and self.p[qm.P_TAUM] == 0.0:
             self.get_logger().warning(
                 f'vehicle.tau_m = {vp.tau_m:g} s is below the RK4 substep / '
@@ -182,7 +209,7 @@ class PlantNode(Node):
         self._d = np.zeros(6)
         self._w = np.zeros(4)
         # outgoing messages as serialized templates (only stamps and values change)
-        self._clock = CdrTemplate(Clock(), 'clock', ())
+        self._clock_tpl = CdrTemplate(Clock(), 'clock', ())  # not _clock: rclpy.Node has its own
         self._odom = CdrTemplate(odom_msg(self._o, 0), 'header.stamp', ODOM_FIELDS)
         self._speeds = rotor_joint_template()
         dist = AccelStamped()
@@ -190,6 +217,32 @@ class PlantNode(Node):
         self._dist = CdrTemplate(dist, 'header.stamp',
                                  [f'accel.{v}.{a}' for v in ('linear', 'angular')
                                   for a in 'xyz'])
+
+    # -- live parameters -----------------------------------------------------------------
+    def _check_live(self, changes):
+        """Accept a set of live parameters in range (the declared read-only ones rclpy
+        refuses itself); refuse the whole set, saying why, otherwise."""
+        specs = {s.name: s for s in PLANT_NODE_SPECS}
+        for prm in changes:
+            if prm.name == 'use_sim_time':
+                continue
+            if prm.name not in LIVE:
+                return SetParametersResult(successful=False,
+                                           reason=f'{prm.name}: not settable during a run')
+            try:
+                specs[prm.name].check(prm.value)
+            except ValueError as exc:
+                return SetParametersResult(successful=False, reason=f'{prm.name}: {exc}')
+        return SetParametersResult(successful=True)
+
+    def _apply_live(self, changes):
+        """Apply an accepted vehicle.mass from the next step on (the plant only)."""
+        for prm in changes:
+            if prm.name == 'vehicle.mass':
+                self.p[qm.P_M] = float(prm.value)
+                self.vals['vehicle.mass'] = float(prm.value)
+                self.get_logger().info(f'vehicle.mass = {float(prm.value):g} kg from t = '
+                                       f'{self.k * self.dt:.3f} s (plant only)')
 
     # -- input ---------------------------------------------------------------------------
     def _on_cmd(self, data):
@@ -245,13 +298,15 @@ class PlantNode(Node):
             state_to_odom(self.s, self.model, self._o)
             self._odom.publish(self.pub_odom, t_ns, self._o.tolist())
         self.sim_time.set(t_ns)
-        self._clock.publish(self.pub_clock, t_ns, ())
+        self._clock_tpl.publish(self.pub_clock, t_ns, ())
         wind_eval(self.wp, step_time(self.k, self.dt_ns), self._d)
         self._dist.publish(self.pub_dist, t_ns, self._d.tolist())
 
     def apply(self, w_cmd):
         """Publish the applied rotor speeds of this step, then integrate to the next."""
         t_ns = self.k * self.dt_ns
+        self._next_change = qm.mass_schedule(self.p, self._next_change,
+                                             step_time(self.k, self.dt_ns))
         qm.applied_speeds(self.p, self.s, w_cmd, self._w)
         self._speeds.publish(self.pub_speeds, t_ns,
                              rotor_joint_values(self._w, self.vehicle.b_drag))
@@ -341,6 +396,7 @@ class PlantNode(Node):
         w = np.full(4, self.vehicle.hover_speed())
         qm.applied_speeds(self.p, s, w, np.zeros(4))
         qm.step(self.p, s, w, np.zeros(6), self.dt, self.vals['plant.substeps'])
+        qm.mass_schedule(self.p.copy(), 0, 0.0)
 
     def run_realtime(self, executor):
         """Run paced by the wall clock, applying the latest fresh command (or the failsafe)."""

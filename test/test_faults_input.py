@@ -36,7 +36,7 @@ from rclpy.serialization import deserialize_message, serialize_message
 from sensor_msgs.msg import JointState
 from trajectory_msgs.msg import MultiDOFJointTrajectory
 
-from quad_bsmc import closed_loop
+from quad_bsmc import closed_loop, laws
 from quad_bsmc import control_core as cc
 from quad_bsmc.nodes.controller import ControllerNode, fast_reference_rows
 from quad_bsmc.controllers import Controller, default_params
@@ -65,6 +65,8 @@ READ_FIELDS = tuple([f'transforms.0.translation.{a}' for a in 'xyz']
                     + ['accelerations.0.angular.z'])
 NON_FINITE = 'non-finite field in a reference point'
 SHAPE_LIMIT = 1e6   # |trajectory shape parameter| allowed: trajectory_generator's ranges
+
+KNOWN_LAWS = re.escape(', '.join(laws.LAWS))   # the registry's, in id order
 
 
 # --- helpers ---------------------------------------------------------------------------------
@@ -698,7 +700,7 @@ BRINGUP_CASES = {
     'params_missing_value': (_pf(_controller_file('    bsmc:\n      z:\n        k1:\n')),
                              r'bsmc\.z\.k1: expected a number \[m/s\^2\], got None'),
     'params_unknown_law': (_pf(_controller_file('    law: pid\n')),
-                           r"law: 'pid' is not one of bsmc, smc, bsc"),
+                           r"law: 'pid' is not one of " + KNOWN_LAWS),
     'params_non_finite': (_pf(_controller_file('    bsmc:\n      z:\n        k1: .nan\n')),
                           r'bsmc\.z\.k1: must be finite, got nan'),
     'params_out_of_range_exponent': (_pf(_controller_file('    bsmc:\n      z:\n'
@@ -719,7 +721,7 @@ BRINGUP_CASES = {
                                r'scenarios\.circle\.trajectory: missing required value'),
     'scenario_unknown_law': (_cfg('scenarios.yaml', SCN_LINE,
                                   '  circle: {trajectory: circle, law: pid}'),
-                             r"scenarios\.circle\.law: 'pid' is not one of bsmc, smc, bsc"),
+                             r"scenarios\.circle\.law: 'pid' is not one of " + KNOWN_LAWS),
     'scenario_huge_integer': (_cfg('scenarios.yaml', SCN_LINE,
                                    f'  circle: {{trajectory: circle, duration: {BIG_INT}}}'),
                               r'scenarios\.circle\.duration: expected a finite number, got '
@@ -732,7 +734,7 @@ BRINGUP_CASES = {
     'vehicle_missing_value': (_cfg('vehicle.yaml', '\n      mass: 1.5', '\n'),
                               r'vehicle\.mass: missing required value'),
     'controller_unknown_law': (_cfg('controller.yaml', 'law: bsmc ', 'law: pid  '),
-                               r"law: 'pid' is not one of bsmc, smc, bsc"),
+                               r"law: 'pid' is not one of " + KNOWN_LAWS),
     # the command line
     'cli_duration_nan': (_cli('--duration', 'nan'),
                          r'--duration: nan is outside \[0\.001, 1e\+06\]'),

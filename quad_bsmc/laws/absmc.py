@@ -39,9 +39,9 @@ import numpy as np
 from numba import njit
 
 from quad_bsmc.laws import bsmc
-from quad_bsmc.laws.base import Estimator, Knob, Law
+from quad_bsmc.laws.base import Estimator, Knob, Law, pack_knobs
 from quad_bsmc.laws.force_model import (clip, DT_MAX, DT_MIN, interval_force, LIM_S, LIM_U1,
-                                        LIM_VZ, LIM_Y)
+                                        LIM_VZ, LIM_Y, start_state)
 
 # state (offset i)
 A_MHAT = 0    # estimate [kg] (base.ESTIMATE)
@@ -83,10 +83,7 @@ KNOBS = (
 @njit(cache=True, error_model='numpy', inline='always')
 def adapt_reset(st, i, p, j, m0):
     """Start the estimate at m0 [kg] (projected; mass_min if non-finite), filters empty."""
-    for q in range(N_ADAPT):
-        st[i + q] = 0.0
-    st[i + A_MHAT] = clip(m0, p[j + P_MMIN], p[j + P_MMAX]) if np.isfinite(m0) else (
-        p[j + P_MMIN])
+    start_state(st, i, N_ADAPT, m0, p[j + P_MMIN], p[j + P_MMAX])
 
 
 @njit(cache=True, error_model='numpy', inline='always')
@@ -183,17 +180,13 @@ def adapt_step(st, i, p, j, s, w, u1, tilt, vz, dt):
     return m1
 
 
+SHARED = ((P_MMIN, 'mass_min'), (P_MMAX, 'mass_max'), (P_G, 'vehicle.g'),
+          (P_AZ, 'vehicle.drag_z'), (P_TAUM, 'vehicle.tau_m'))
+
+
 def pack_params(params):
     """Return the parameter array (N_ADAPT_P,) of adapt_step from flat typed parameters."""
-    p = np.zeros(N_ADAPT_P)
-    for k in KNOBS:
-        p[k.column] = params[f'absmc.{k.name}']
-    p[P_MMIN] = params['mass_min']
-    p[P_MMAX] = params['mass_max']
-    p[P_G] = params['vehicle.g']
-    p[P_AZ] = params['vehicle.drag_z']
-    p[P_TAUM] = params['vehicle.tau_m']
-    return p
+    return pack_knobs('absmc', KNOBS, N_ADAPT_P, SHARED, params)
 
 
 ADAPT = Estimator(name='absmc', title='ABSMC adaptation', doc='docs/MODEL.md 2.10',

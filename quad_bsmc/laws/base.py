@@ -109,6 +109,19 @@ class Knob:
     kind: str = 'float'
 
 
+def pack_knobs(prefix, knobs, n_params, shared, params):
+    """
+    Return an estimator's parameter array (n_params,) from flat typed parameters: each knob
+    '<prefix>.<knob>' at its column, each (column, parameter name) of shared at its column.
+    """
+    p = np.zeros(n_params)
+    for k in knobs:
+        p[k.column] = params[f'{prefix}.{k.name}']
+    for column, name in shared:
+        p[column] = params[name]
+    return p
+
+
 @dataclass(frozen=True)
 class Estimator:
     """

@@ -35,6 +35,15 @@ def clip(x, lo, hi):
 
 
 @njit(cache=True, error_model='numpy', inline='always')
+def start_state(st, i, n, m0, mass_min, mass_max):
+    """Zero an estimator's state st[i:i + n] and start its estimate st[i] at m0 [kg],
+    projected into [mass_min, mass_max] (mass_min if m0 is not finite)."""
+    for q in range(n):
+        st[i + q] = 0.0
+    st[i] = clip(m0, mass_min, mass_max) if np.isfinite(m0) else mass_min
+
+
+@njit(cache=True, error_model='numpy', inline='always')
 def thrust_interval(u1, u1a, tau, dt):
     """
     Return (mean, end) of the applied thrust [N] over one step of first-order motor lag.

@@ -30,8 +30,9 @@ always finite and inside [mass_min, mass_max].
 import numpy as np
 from numba import njit
 
-from quad_bsmc.laws.base import Estimator, Knob
-from quad_bsmc.laws.force_model import clip, DT_MAX, DT_MIN, interval_force, LIM_U1, LIM_VZ
+from quad_bsmc.laws.base import Estimator, Knob, pack_knobs
+from quad_bsmc.laws.force_model import (clip, DT_MAX, DT_MIN, interval_force, LIM_U1, LIM_VZ,
+                                        start_state)
 
 # state (offset i)
 H_M = 0        # mass estimate [kg] (base.ESTIMATE)
@@ -89,10 +90,7 @@ def _p_max(p, j):
 @njit(cache=True, error_model='numpy', inline='always')
 def hte_reset(st, i, p, j, m0):
     """Start at m0 [kg] (projected; mass_min if non-finite), variance sigma0^2, no window."""
-    for q in range(N_HTE):
-        st[i + q] = 0.0
-    st[i + H_M] = clip(m0, p[j + Q_MMIN], p[j + Q_MMAX]) if np.isfinite(m0) else (
-        p[j + Q_MMIN])
+    start_state(st, i, N_HTE, m0, p[j + Q_MMIN], p[j + Q_MMAX])
     st[i + H_P] = clip(p[j + Q_SIG0] * p[j + Q_SIG0], P_MIN, _p_max(p, j))
 
 
@@ -171,17 +169,13 @@ def hte_step(st, i, p, j, s, w, u1, tilt, vz, dt):
     return st[i + H_M]
 
 
+SHARED = ((Q_MMIN, 'mass_min'), (Q_MMAX, 'mass_max'), (Q_G, 'vehicle.g'),
+          (Q_AZ, 'vehicle.drag_z'), (Q_TAUM, 'vehicle.tau_m'))
+
+
 def pack_params(params):
     """Return the parameter array (N_HTE_P,) of hte_step from flat typed parameters."""
-    p = np.zeros(N_HTE_P)
-    for k in KNOBS:
-        p[k.column] = params[f'kf.{k.name}']
-    p[Q_MMIN] = params['mass_min']
-    p[Q_MMAX] = params['mass_max']
-    p[Q_G] = params['vehicle.g']
-    p[Q_AZ] = params['vehicle.drag_z']
-    p[Q_TAUM] = params['vehicle.tau_m']
-    return p
+    return pack_knobs('kf', KNOBS, N_HTE_P, SHARED, params)
 
 
 KF = Estimator(name='kf', title='hover-thrust KF', doc='docs/MODEL.md 2.10', n_state=N_HTE,

@@ -2,10 +2,13 @@
 # reads it and hands each node its part as parameters. Units: [m], [s], [rad], [rad/s], [kg].
 # Keys of a scenario:
 #   trajectory: {kind: setpoint|circle|figure8|helix, ...shape parameters below}
-#   duration [s], mass [kg], law, wind: {scale [-]}, tau_m [s], odom_noise, odom_delay [s]
-#   (see defaults), description
+#   duration [s], mass [kg] (at take-off), law, wind: {scale [-]}, tau_m [s], odom_noise,
+#   odom_delay [s] (see defaults), description,
+#   mass_changes: [{t: [s], mass: [kg]}, ...] scheduled payload changes of the plant (at most 4,
+#   times increasing; the controller is not told; docs/MODEL.md 5.8)
 # suite: named lists of scenarios run together by quad_bringup --suite NAME (quad_bsmc.suite);
-#   an item is a scenario name or {scenario: NAME, params: {controller parameter: value}}.
+#   an item is a scenario name or {scenario: NAME, params: {controller parameter: value}},
+#   optionally with law:, mass: [kg] and wind: [scale] replacing the scenario's (a list: one run per value).
 defaults:
   duration: 50.0            # [s] source: paper, 50 s simulation period (docs/MODEL.md 5)
   mass: 1.5                 # [kg] source: paper nominal mass
@@ -77,6 +80,9 @@ scenarios:
   all_bsc: {trajectory: circle, law: bsc, tau_m: 0.02, odom_delay: 0.01, odom_noise: *lim_noise}  # [s, s, m, rad, m/s, rad/s, -] source: chosen, all three
   all_smc: {trajectory: circle, law: smc, tau_m: 0.02, odom_delay: 0.01, odom_noise: *lim_noise}  # [s, s, m, rad, m/s, rad/s, -] source: chosen, all three
   all_bsmc: {trajectory: circle, law: bsmc, tau_m: 0.02, odom_delay: 0.01, odom_noise: *lim_noise}  # [s, s, m, rad, m/s, rad/s, -] source: chosen, all three
+  # docs/MODEL.md 5.8: payload changes in flight (issue 11), nobody tells the controller
+  payload_drop: {trajectory: circle, mass: 12.0, mass_changes: [{t: 20.0, mass: 1.5}]}    # [kg, s, kg] source: issue 11 (12 kg at take-off, 1.5 kg from t = 20 s)
+  payload_pickup: {trajectory: circle, mass: 1.5, mass_changes: [{t: 20.0, mass: 10.0}]}  # [kg, s, kg] source: issue 11 (1.5 kg, 10 kg from t = 20 s)
 wind_model:                          # docs/MODEL.md 5.6 (reconstructed; peaks = the paper's bounds)
   amplitude: [2.0, 3.0, 5.0]         # [m/s^2] source: paper, +-2 (x), +-3 (y), +-5 (z)
   frequency: [0.10, 0.08, 0.12]      # [Hz] source: docs/MODEL.md 5.6 (reconstructed)
@@ -94,3 +100,31 @@ suite:
     compare: [compare_bsc, compare_smc, compare_bsmc, compare_bsc_m12, compare_smc_m12, compare_bsmc_m12]  # [-] source: docs/MODEL.md 5.7
     nominal_mass: [{scenario: compare_smc_m12, params: {ctrl_mass: false}}, {scenario: compare_bsmc_m12, params: {ctrl_mass: false}}]  # [-] source: the other reading of docs/MODEL.md 2.9 (m_hat = 1.5 kg)
     limitations: [lag_bsc, lag_smc, lag_bsmc, noise_bsc, noise_smc, noise_bsmc, delay_bsc, delay_smc, delay_bsmc, delay40_bsc, delay40_smc, delay40_bsmc, all_bsc, all_smc, all_bsmc]  # [-] source: docs/MODEL.md 8 (beyond the paper)
+  beyond:                            # quad_bringup --suite beyond --in-process (issue 11, docs/MODEL.md 2.10, 5.8)
+    # each case for absmc, BSMC fed by the KF baseline, and BSMC, BSC, SMC told (ctrl_mass: true) and not told
+    mass_circle:                                                                                                       # [kg] source: issue 11, unknown mass 0.5..18 kg
+      - {scenario: circle, mass: &beyond_masses [0.5, 1.5, 3.0, 6.0, 10.0, 12.0, 15.0, 18.0], law: [bsmc, bsc, smc]}    # [kg] source: issue 11 (told)
+      - {scenario: circle, mass: *beyond_masses, law: [bsmc, bsc, smc, absmc], params: {ctrl_mass: false}}             # [kg] source: issue 11 (not told)
+      - {scenario: circle, mass: *beyond_masses, law: bsmc, params: {ctrl_mass: false, mass_estimator: kf}}            # [kg] source: issue 11 (KF baseline)
+    mass_figure8:                                                                                                      # [kg] source: issue 11, the figure-eight
+      - {scenario: figure8, mass: *beyond_masses, law: [bsmc, bsc, smc]}                                               # [kg] source: issue 11 (told)
+      - {scenario: figure8, mass: *beyond_masses, law: [bsmc, bsc, smc, absmc], params: {ctrl_mass: false}}            # [kg] source: issue 11 (not told)
+      - {scenario: figure8, mass: *beyond_masses, law: bsmc, params: {ctrl_mass: false, mass_estimator: kf}}           # [kg] source: issue 11 (KF baseline)
+    cases:                                                                                                             # [-] source: issue 11: 12 kg in full wind, 10 kg under noise_bsmc's odometry noise
+      - {scenario: wind_m12_1.0, law: [bsmc, bsc, smc]}                                                                 # [-] source: issue 11 (told)
+      - {scenario: wind_m12_1.0, law: [bsmc, bsc, smc, absmc], params: {ctrl_mass: false}}                              # [-] source: issue 11 (not told)
+      - {scenario: wind_m12_1.0, law: bsmc, params: {ctrl_mass: false, mass_estimator: kf}}                             # [-] source: issue 11 (KF baseline)
+      - {scenario: noise_bsmc, mass: 10.0, law: [bsmc, bsc, smc]}                                                       # [kg] source: issue 11 (told)
+      - {scenario: noise_bsmc, mass: 10.0, law: [bsmc, bsc, smc, absmc], params: {ctrl_mass: false}}                    # [kg] source: issue 11 (not told)
+      - {scenario: noise_bsmc, mass: 10.0, law: bsmc, params: {ctrl_mass: false, mass_estimator: kf}}                   # [kg] source: issue 11 (KF baseline)
+    payload:                                                                                                           # [-] source: issue 11, payload changes in flight (told = the take-off mass)
+      - {scenario: payload_drop, law: [bsmc, bsc, smc]}                                                                 # [-] source: issue 11 (told at take-off)
+      - {scenario: payload_drop, law: [bsmc, bsc, smc, absmc], params: {ctrl_mass: false}}                              # [-] source: issue 11 (not told)
+      - {scenario: payload_drop, law: bsmc, params: {ctrl_mass: false, mass_estimator: kf}}                             # [-] source: issue 11 (KF baseline)
+      - {scenario: payload_pickup, law: [bsmc, bsc, smc]}                                                               # [-] source: issue 11 (told at take-off)
+      - {scenario: payload_pickup, law: [bsmc, bsc, smc, absmc], params: {ctrl_mass: false}}                            # [-] source: issue 11 (not told)
+      - {scenario: payload_pickup, law: bsmc, params: {ctrl_mass: false, mass_estimator: kf}}                           # [-] source: issue 11 (KF baseline)
+    map:                                                                                                               # [kg, -] source: issue 11 robustness map, mass 0.5..20 kg x wind scale 0..1.5 on the circle
+      - {scenario: circle, mass: &map_masses [0.5, 1.0, 1.5, 3.0, 6.0, 10.0, 12.0, 15.0, 18.0, 20.0], wind: &map_winds [0.0, 0.25, 0.5, 0.75, 1.0, 1.25, 1.5], law: [bsmc, bsc, smc]}  # [kg, -] source: issue 11 (told)
+      - {scenario: circle, mass: *map_masses, wind: *map_winds, law: [bsmc, bsc, smc, absmc], params: {ctrl_mass: false}}    # [kg, -] source: issue 11 (not told)
+      - {scenario: circle, mass: *map_masses, wind: *map_winds, law: bsmc, params: {ctrl_mass: false, mass_estimator: kf}}   # [kg, -] source: issue 11 (KF baseline)

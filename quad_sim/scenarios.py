@@ -18,7 +18,7 @@ from quad_sim.trajectories import trajectory_array
 SCENARIO_FILE = 'scenarios.yaml'
 SCENARIO_KEYS = ('trajectory', 'duration', 'mass', 'mass_changes', 'law', 'wind', 'tau_m',
                  'odom_noise', 'odom_delay', 'description')
-ITEM_KEYS = ('scenario', 'params', 'law', 'mass')   # keys of a suite item
+ITEM_KEYS = ('scenario', 'params', 'law', 'mass', 'wind')   # keys of a suite item
 NOISE_KEYS = ('pos_std', 'att_std', 'vel_std', 'rate_std', 'seed')
 CONTROLLER_FILE = 'controller.yaml'
 CONTROLLER_NODE = 'bsmc_controller'   # docs/INTERFACES.md
@@ -220,9 +220,10 @@ def load_suite(name, path=None):
     Return the runs of a named suite (the file's suite: section) as a list of SuiteItem.
 
     An item is a scenario name or {scenario: NAME, params: {controller parameter: value},
-    law: LAW or [LAW, ...], mass: kg or [kg, ...]}; law and mass (optional) replace the
-    scenario's, a list giving one run per value (every law with every mass); the params are
-    checked by the caller (they are controller parameters).
+    law: LAW or [LAW, ...], mass: kg or [kg, ...], wind: scale or [scale, ...]}; law, mass
+    and wind (optional) replace the scenario's, a list giving one run per value (every law
+    with every mass and every wind scale); the params are checked by the caller (they are
+    controller parameters).
 
     :raises ConfigError: unknown suite, unknown scenario, malformed item, repeated run
     """
@@ -248,27 +249,30 @@ def load_suite(name, path=None):
                 ent = {'scenario': ent}
             if not isinstance(ent, dict) or set(ent) - set(ITEM_KEYS) or 'scenario' not in ent:
                 raise ConfigError(f'{path}: {key}[{i}]: expected a scenario name or '
-                                  '{scenario: NAME, params: {...}, law: ..., mass: ...}')
+                                  '{scenario: NAME, params: {...}, law: ..., mass: ..., '
+                                  'wind: ...}')
             sname = ent['scenario']
             if not isinstance(sname, str) or sname not in scns:
                 raise ConfigError(f'{path}: {key}[{i}]: unknown scenario {sname!r}')
             params = ent.get('params') or {}
             if not isinstance(params, dict):
                 raise ConfigError(f'{path}: {key}[{i}].params: expected a mapping')
-            for law, mass in _variants(path, f'{key}[{i}]', ent, laws):
+            for law, mass, wind in _variants(path, f'{key}[{i}]', ent, laws):
                 label = (sname + (f'@{mass:g}kg' if mass is not None else '')
+                         + (f'@wind{wind:g}' if wind is not None else '')
                          + (f'/{law}' if law is not None else '')
                          + ''.join(f'+{k}={_fmt(v)}' for k, v in sorted(params.items())))
                 if label in seen:
                     raise ConfigError(f'{path}: {key}[{i}]: {label} is already in the suite')
                 seen.add(label)
-                items.append(SuiteItem(group, scns[sname].with_(law=law, mass=mass),
+                items.append(SuiteItem(group, scns[sname].with_(law=law, mass=mass,
+                                                                wind_scale=wind),
                                        dict(params), label))
     return items
 
 
 def _variants(path, key, ent, laws):
-    """Return the (law or None, mass or None) pairs of a suite item's law: and mass:."""
+    """Return the (law, mass, wind scale) triples (None: the scenario's) of a suite item."""
     def listed(name):
         v = ent.get(name)
         return [None] if v is None else (v if isinstance(v, list) and v else [v])
@@ -278,7 +282,9 @@ def _variants(path, key, ent, laws):
             raise ConfigError(f'{path}: {key}.law: {law!r} is not one of {", ".join(laws)}')
     masses = [None if m is None else _num(path, f'{key}.mass', m, 0.05, 100.0)
               for m in listed('mass')]
-    return [(law, m) for law in out_laws for m in masses]
+    winds = [None if w is None else _num(path, f'{key}.wind', w, 0.0, 10.0)
+             for w in listed('wind')]
+    return [(law, m, w) for law in out_laws for m in masses for w in winds]
 
 
 def _short(v):

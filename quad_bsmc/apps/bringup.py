@@ -61,6 +61,8 @@ def parse_args(argv):
     ap.add_argument('--only', metavar='NAMES', help='with --suite: comma-separated runs, '
                     'scenarios or groups to run (default: all)')
     ap.add_argument('--no-figures', action='store_true', help='with --suite: skip the figures')
+    ap.add_argument('--summary-figures', action='store_true',
+                    help="with --suite: only the cross-run figures, not each run's")
     return ap.parse_args(argv)
 
 

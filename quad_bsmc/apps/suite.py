@@ -19,14 +19,15 @@ import time
 
 from quad_bsmc.metrics_table import SUMMARY, table
 from quad_bsmc.suite import figures as suite_figures
-from quad_bsmc.suite import report
+from quad_bsmc.suite import beyond, report
 from quad_bsmc.suite.runner import AGREE_REL, controller_params, run_items, select
 from quad_sim.config import ConfigError
 from quad_sim.scenarios import load_suite
 
 
 def run_suite(name='paper', mode='in-process', out='docs/results', duration=None, only=None,
-              figures=True, bag_root=None, domain_id=None, progress=None, command=None):
+              figures=True, bag_root=None, domain_id=None, progress=None, command=None,
+              run_figures=True):
     """
     Run a suite, write out/README.md, out/results.json and out/figures/; return results.
 
@@ -35,6 +36,7 @@ def run_suite(name='paper', mode='in-process', out='docs/results', duration=None
     :param only: labels, scenario names or group names to run (None: all)
     :param bag_root: graph mode: where the bags go
     :param command: the command line to quote in the report
+    :param run_figures: with figures: each run's figures too (else only the cross-run ones)
     :raises ConfigError: unknown suite, bad item, bad --only
     """
     if mode not in ('in-process', 'graph'):
@@ -55,9 +57,17 @@ def run_suite(name='paper', mode='in-process', out='docs/results', duration=None
         figs[res.label] = suite_figures.run_figures(res, fig_dir)
     t_start = time.monotonic()
     results = run_items(items, mode, duration, bag_root, domain_id, say,
-                        on_result=draw if figures else None, keep=suite_figures.SUMMARY_RUNS)
+                        on_result=draw if figures and run_figures else None,
+                        keep=suite_figures.SUMMARY_RUNS + beyond.FIGURE_RUNS)
     if figures:
+        os.makedirs(fig_dir, exist_ok=True)
         figs['_summary'] = suite_figures.summary_figures(results, fig_dir)
+        mass_fig = beyond.estimate_figure(results, os.path.join(fig_dir, 'mass_estimate.png'))
+        if mass_fig:
+            figs['_summary']['mass_estimate'] = mass_fig
+        map_fig = beyond.map_figure(results, os.path.join(fig_dir, 'robustness_map.png'))
+        if map_fig:
+            figs['_summary']['robustness_map'] = map_fig
         say(f'figures written to {fig_dir}')
     meta = {'suite': name, 'mode': mode, 'duration_override': duration,
             'date': datetime.datetime.now().isoformat(timespec='seconds'),
@@ -130,6 +140,7 @@ def main_from_bringup(args):
     try:
         results = run_suite(args.suite, mode=mode, out=args.out, duration=args.duration,
                             only=only, figures=not args.no_figures, bag_root=bag_root,
+                            run_figures=not args.summary_figures,
                             domain_id=args.domain_id, progress=say,
                             command='quad_bringup ' + shlex.join(sys.argv[1:]))
     except ConfigError as exc:

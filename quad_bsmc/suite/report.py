@@ -16,7 +16,7 @@ import numpy as np
 from quad_bsmc.laws import REPORT_ORDER
 from quad_bsmc.metrics import AXES, BOUND_POS, BOUND_T0, CHATTER_T0, HFR_CUTOFF
 from quad_bsmc.metrics_table import Field, fmt, grid, pct, per_input, SUMMARY, table
-from quad_bsmc.suite import findings
+from quad_bsmc.suite import beyond, findings
 from quad_bsmc.suite.claims import claims, disagreements, PAPER
 from quad_bsmc.suite.runner import AGREE_REL, by_label
 from quad_sim.cli import json_text
@@ -36,6 +36,7 @@ def results_json(results, meta):
             'odom_noise': s.odom_noise, 'odom_delay': s.odom_delay,
             'duration': s.duration, 'params': r.params, 'mode': r.mode,
             'wall_s': r.wall_s, 'agreement': r.agreement, 'notes': r.notes,
+            'mass_changes': [list(c) for c in s.mass_changes], 'estimate': r.estimate,
             'metrics': r.metrics})
     return json_text(doc, indent=1)
 
@@ -348,5 +349,6 @@ def report(results, meta, figs):
     summ = figs.get('_summary') or {}
     L = (_intro(results, meta) + _compare(results, R, summ) + _trajectories(R, figs)
          + _mass_sweep(results, summ) + _wind(results, R, figs, summ)
-         + _limitations(results, R, summ) + _every_run(results, figs))
+         + _limitations(results, R, summ) + beyond.section(results, summ)
+         + _every_run(results, figs))
     return '\n'.join(L)

@@ -14,6 +14,7 @@ import time
 from dataclasses import dataclass, field
 
 from quad_bsmc import metrics
+from quad_bsmc.suite import beyond
 from quad_bsmc.record import Record
 from quad_sim.cli import EXIT_DIVERGED, EXIT_OK
 from quad_sim.config import ConfigError, defaults, PLANT_SPECS, validate, VEHICLE_SPECS
@@ -35,6 +36,7 @@ class RunResult:
     record: Record = None
     notes: list = field(default_factory=list)
     agreement: float = None   # graph mode: max relative difference to the in-process run
+    estimate: dict = None     # what the model mass and the position did (suite.beyond)
 
 
 def by_label(results):
@@ -149,7 +151,8 @@ def run_items(items, mode='in-process', duration=None, bag_root=None, domain_id=
             rec = run_in_process(it, duration=duration)
         wall = time.monotonic() - t0
         m = metrics.extended(rec)
-        res = RunResult(it.label, it.group, scn, it.params, mode, m, wall, rec, notes)
+        res = RunResult(it.label, it.group, scn, it.params, mode, m, wall, rec, notes,
+                        estimate=beyond.estimate(rec, scn))
         if mode == 'graph':
             ref = metrics.extended(run_in_process(it, duration=duration))
             res.agreement = metrics.max_rel_diff(m, ref)

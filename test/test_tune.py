@@ -153,3 +153,20 @@ def test_weighted_objective_and_rejected_gain_vectors():
     parts = [tune.TuneProblem('bsmc', [(n, 1.0)], 0.3).objective(x[:1])[0] for n, _ in items]
     assert j[0] == pytest.approx(parts[0] * 1.0 + parts[1] * 0.5, rel=1e-12)
     assert j[1] == batch.DIVERGED_J * 1.5
+
+
+def test_unknown_mass_tunes_a_controller_that_is_not_told():
+    """--unknown-mass: the tuning runs fly with ctrl_mass false (model mass nominal_mass, the
+    case of law absmc), so the objective differs from the told one; it is in the settings
+    (and so in the checkpoint)."""
+    from quad_bsmc import control_core as cc
+    from quad_bsmc.laws import ESTIMATORS
+    told = tune.TuneProblem('absmc', [('circle_m6', 1.0)], 0.3)
+    blind = tune.TuneProblem('absmc', [('circle_m6', 1.0)], 0.3, ctrl_mass=False)
+    assert told.setups[0].c[cc.C_MHAT] == 6.0 and blind.setups[0].c[cc.C_MHAT] == 1.5
+    assert blind.setups[0].c[cc.C_EST] == ESTIMATORS['absmc'].id
+    x = told.default_genes[None]
+    assert told.objective(x)[0] != blind.objective(x)[0]
+    st = tune.settings_from_args(tune.build_parser().parse_args(
+        ['--law', 'absmc', '--unknown-mass', '--out', 'x.yaml']))
+    assert st['ctrl_mass'] is False

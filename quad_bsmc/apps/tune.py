@@ -115,9 +115,12 @@ class TuneProblem:
     :param threads: batch threads (None: numba's setting)
     """
 
-    def __init__(self, law, items, duration=DEFAULT_DURATION, threads=None):
+    def __init__(self, law, items, duration=DEFAULT_DURATION, threads=None, ctrl_mass=True):
         """
         Build the run setups of every scenario.
+
+        :param ctrl_mass: the controller is told the scenario's mass (False: it flies with
+            nominal_mass, the case of law absmc and of mass_estimator, docs/MODEL.md 2.10)
 
         :raises UsageError: unknown scenario, odometry noise/delay, bad configuration
         """
@@ -128,7 +131,7 @@ class TuneProblem:
         try:
             self.vehicle = defaults(VEHICLE_SPECS, ('vehicle.yaml',), ('plant_sim',))
             self.plant = defaults(PLANT_SPECS, ('vehicle.yaml',), ('plant_sim',))
-            self.params = default_params()
+            self.params = dict(default_params(), ctrl_mass=bool(ctrl_mass))
         except ConfigError as exc:
             raise UsageError(str(exc)) from None
         self.setups = [self.setup(name, duration) for name, _ in self.items]
@@ -316,6 +319,9 @@ def build_parser():
                          f'repeatable (default: those of {", ".join(DEFAULT_VALIDATE)} that '
                          'exist)')
     ap.add_argument('--no-validate', action='store_true', help='skip the validation runs')
+    ap.add_argument('--unknown-mass', action='store_true',
+                    help='the controller is not told the mass (ctrl_mass: false), e.g. for '
+                    'law absmc')
     ap.add_argument('--no-init-defaults', action='store_true',
                     help='do not put the default gains into the initial population')
     ap.add_argument('--threads', type=int, help='batch threads (default: all cores)')
@@ -369,7 +375,8 @@ def settings_from_args(args):
             'generations': args.generations, 'runs': args.runs, 'duration': args.duration,
             'seed': args.seed, 'elite': args.elite, 'stall': args.stall, 'out': out,
             'history': hist, 'plot': plot, 'checkpoint': args.checkpoint or ckpt,
-            'validate': validate, 'init_defaults': not args.no_init_defaults}
+            'validate': validate, 'init_defaults': not args.no_init_defaults,
+            'ctrl_mass': not args.unknown_mass}
 
 
 def load_checkpoint(path):
@@ -553,7 +560,7 @@ def tune(settings, runs=None, active=None, quiet=False, threads=None, together=N
     :raises UsageError: bad scenario or configuration
     """
     problem = TuneProblem(settings['law'], settings['scenarios'], settings['duration'],
-                          threads)
+                          threads, settings.get('ctrl_mass', True))
     tuner = Tuner(settings, problem, runs, active, together)
     bar = None
     if not quiet:

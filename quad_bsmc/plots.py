@@ -12,9 +12,10 @@ import os
 
 import numpy as np
 
+from quad_bsmc import control_core as cc
 from quad_bsmc.metrics import remix
 
-FIGURES = ('position', 'attitude', 'inputs', 'rotor_speeds', 'path3d')
+FIGURES = ('position', 'attitude', 'inputs', 'rotor_speeds', 'path3d', 'model_mass')
 COLORS = ('tab:blue', 'tab:red', 'tab:green', 'tab:purple')
 _AXIS = ('x', 'y', 'z')
 MAX_EVENT_LABELS = 12
@@ -174,9 +175,24 @@ def figure_path3d(runs, title=None):
     return fig
 
 
+def figure_model_mass(runs, title=None):
+    """Return the figure of the controller's model mass m_hat [kg] over time (told, or
+    estimated: docs/MODEL.md 2.10) and the plant's take-off mass."""
+    plt = pyplot()
+    fig, ax = plt.subplots(1, 1, figsize=(8, 3.5))
+    for i, (label, run) in enumerate(runs):
+        ax.plot(run.t, run.out[:, cc.O_MHAT], **_style(label, 'actual', i))
+        mass = run.vehicle.get('vehicle.mass')
+        if mass:
+            ax.axhline(mass, color=COLORS[i % len(COLORS)], lw=0.8, ls='-.', alpha=0.6)
+    return _finish(fig, [ax], runs, ['model mass [kg]'],
+                   "controller's model mass (dash-dot: the plant's take-off mass)", title)
+
+
 _MAKERS = {
     'position': figure_position, 'attitude': figure_attitude, 'inputs': figure_inputs,
     'rotor_speeds': figure_rotor_speeds, 'path3d': figure_path3d,
+    'model_mass': figure_model_mass,
 }
 
 

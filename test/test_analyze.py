@@ -27,7 +27,7 @@ from quad_sim import cdr
 from quad_sim.bag import BagReader, BagWriter
 from recorded_run import DURATION, recorded_run
 
-FIGS = {'position', 'attitude', 'inputs', 'rotor_speeds', 'path3d'}
+FIGS = {'position', 'attitude', 'inputs', 'rotor_speeds', 'path3d', 'model_mass'}
 
 
 @pytest.fixture(scope='module')
@@ -321,7 +321,7 @@ def _with_parameter_event(run_bag, out):
 
 
 def test_plots_report_and_parameter_changes(run_bag, tmp_path):
-    """--plots writes the five PNG figures; a recorded parameter change is listed and drawn
+    """--plots writes the PNG figures (plots.FIGURES); a recorded parameter change is listed and drawn
     as a labelled vertical line on the time axes; --report .html embeds the figures and
     .md links them."""
     bag = tmp_path / 'changed'
@@ -340,12 +340,12 @@ def test_plots_report_and_parameter_changes(run_bag, tmp_path):
     for p in (tmp_path / 'figs').glob('*.png'):
         assert p.read_bytes()[:8] == b'\x89PNG\r\n\x1a\n'
     page = (tmp_path / 'r.html').read_text()
-    assert page.count('src="data:image/png;base64,') == 5 and 'bsmc.z.k1' in page
+    assert page.count('src="data:image/png;base64,') == len(FIGS) and 'bsmc.z.k1' in page
     rc, _, err = _cli(run_bag, bag, '--report', tmp_path / 'cmp.md')
     assert rc == 0, err
     text = (tmp_path / 'cmp.md').read_text()
     links = [ln[ln.index('(') + 1:-1] for ln in text.splitlines() if ln.startswith('![')]
-    assert len(links) == 5
+    assert len(links) == len(FIGS)
     assert all((tmp_path / link).is_file() for link in links)
     assert '| iae.total |' in text
 

@@ -29,27 +29,38 @@ from quad_sim.config import ConfigError
 from quad_sim.dispatch import int_dispatch
 
 
-def _registry(*entries):
-    """Return name -> Law from (id, Law) entries, the id set, names and ids checked unique."""
+def _by_id(what, lowest, check, entries):
+    """
+    Return name -> entry from (id, entry) entries (a Law or an Estimator), each with its id
+    set, in id order; ids >= lowest, names and ids unique, check(entry) -> None or why not.
+    """
     out = {}
-    for lid, law in entries:
-        if law.name in out or lid in [v.id for v in out.values()]:
-            raise ValueError(f'laws: {law.name!r} or id {lid} registered twice')
-        cols = law.columns
-        if len(set(cols)) != len(cols) or min(cols) < 0:
-            raise ValueError(f'laws: {law.name}: gain columns must be distinct and >= 0')
-        out[law.name] = replace(law, id=lid)
+    for key, item in entries:
+        if key < lowest or item.name in out or key in [v.id for v in out.values()]:
+            raise ValueError(f'{what}: {item.name!r} or id {key} registered twice or below '
+                             f'{lowest}')
+        why = check(item)
+        if why:
+            raise ValueError(f'{what}: {item.name}: {why}')
+        out[item.name] = replace(item, id=key)
     return dict(sorted(out.items(), key=lambda kv: kv[1].id))
+
+
+def _law_columns(law):
+    cols = law.columns
+    if len(set(cols)) != len(cols) or min(cols) < 0:
+        return 'gain columns must be distinct and >= 0'
+    return None
 
 
 # name -> Law. The integer id is what the packed controller constants carry into the kernels
 # (control_core.C_LAW): give a new law the next free id, never renumber or reuse one.
-LAWS = _registry(
+LAWS = _by_id('laws', 0, _law_columns, (
     (0, bsmc.LAW),
     (1, smc.LAW),
     (2, bsc.LAW),
     (3, absmc.LAW),
-)
+))
 
 # the suite's tables and figures: the paper's Table 5 order (the baselines, then BSMC); a law
 # not named here follows them, in id order
@@ -86,24 +97,18 @@ channel_law = int_dispatch('channel_law', ('g', 'i', 'e1', 'e1d', 'chi_dd', 'eps
 
 
 
-def _estimators(*entries):
-    """Return name -> Estimator from (id, Estimator) entries, ids > 0, names and ids unique."""
-    out = {}
-    for eid, est in entries:
-        if eid <= 0 or est.name in out or eid in [v.id for v in out.values()]:
-            raise ValueError(f'estimators: {est.name!r} or id {eid} registered twice or <= 0')
-        if est.name in LAWS and LAWS[est.name].estimator is not est:
-            raise ValueError(f'estimators: {est.name!r} is a law without this estimator')
-        out[est.name] = replace(est, id=eid)
-    return dict(sorted(out.items(), key=lambda kv: kv[1].id))
+def _owner_agrees(est):
+    if est.name in LAWS and LAWS[est.name].estimator is not est:
+        return 'a law of this name has another estimator'
+    return None
 
 
 # name -> Estimator; the id is what the packed constants carry (control_core.C_EST), 0 = none
 # (the model mass is the told one): never renumber or reuse one
-ESTIMATORS = _estimators(
+ESTIMATORS = _by_id('estimators', 1, _owner_agrees, (
     (1, absmc.ADAPT),
     (2, hover_thrust.KF),
-)
+))
 _OWNED = {v.estimator.name for v in LAWS.values() if v.estimator is not None}
 if not _OWNED <= set(ESTIMATORS):
     raise ValueError(f'laws: estimators {sorted(_OWNED - set(ESTIMATORS))} not registered')

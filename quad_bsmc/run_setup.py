@@ -15,6 +15,7 @@ from quad_bsmc.controllers import check_consistency, Controller, CONTROLLER_SPEC
 from quad_sim import model as qm
 from quad_sim import sensors
 from quad_sim.config import ConfigError, defaults, PLANT_SPECS, validate, VEHICLE_SPECS
+from quad_sim.model import MAX_MASS_CHANGES
 from quad_sim.trajectories import N_TRAJ_PARAMS
 
 WAIT_SUBSCRIBERS = 2  # odom subscribers plant_sim waits for: the controller and the recorder
@@ -90,8 +91,8 @@ class RunSetup:
 
 def arrays(scn, vehicle, plant_opts, ctrl_params, x0=None, duration=None):
     """
-    Return the RunSetup of scenario scn: its mass, tau_m, law, trajectory, wind and odometry
-    sensor model applied.
+    Return the RunSetup of scenario scn: its mass, scheduled mass changes, tau_m, law,
+    trajectory, wind and odometry sensor model applied.
 
     :param vehicle: dict of 'vehicle.*' parameters
     :param plant_opts: dict of 'plant.*' parameters
@@ -111,7 +112,8 @@ def arrays(scn, vehicle, plant_opts, ctrl_params, x0=None, duration=None):
     tpad[:len(tp)] = tp
     std, n_delay, seed = sensors.sensor_config(scn.odom_noise, scn.odom_delay, dt)
     dur = scn.duration if duration is None else duration
-    return RunSetup(p=vp.pack(plant_opts['plant.model'], plant_opts['plant.dt'] / substeps),
+    return RunSetup(p=vp.pack(plant_opts['plant.model'], plant_opts['plant.dt'] / substeps,
+                              scn.mass_changes),
                     c=ctrl.c, g=ctrl.g, law=scn.law, kind=int(kind), tp=tpad,
                     wp=scn.wind_arrays(), n_steps=int(round(dur / dt)), dt=dt,
                     dt_ns=int(round(dt * 1e9)), substeps=substeps,
@@ -124,7 +126,8 @@ def arrays(scn, vehicle, plant_opts, ctrl_params, x0=None, duration=None):
 def run_of(scn, params):
     """Return what run_info.yaml records of a run (quad_sim.graph.run_graph's run)."""
     return {'scenario': scn.name, 'law': params['bsmc_controller']['law'],
-            'mass': scn.mass, 'wind_scale': scn.wind_scale, 'duration': scn.duration}
+            'mass': scn.mass, 'wind_scale': scn.wind_scale, 'duration': scn.duration,
+            'mass_changes': [list(c) for c in scn.mass_changes]}
 
 
 def node_params(scn, overrides=None, source='', law=None, lockstep=True, realtime_factor=1.0,
@@ -163,6 +166,10 @@ def node_params(scn, overrides=None, source='', law=None, lockstep=True, realtim
     })
     for k, v in scn.odom_noise.items():
         plant_run['odom_noise.' + k] = int(v) if k == 'seed' else float(v)
+    pad = [(0.0, 0.0)] * (MAX_MASS_CHANGES - len(scn.mass_changes))
+    plant_run['mass_changes.count'] = len(scn.mass_changes)
+    plant_run['mass_changes.times'] = [t for t, _ in list(scn.mass_changes) + pad]
+    plant_run['mass_changes.masses'] = [m for _, m in list(scn.mass_changes) + pad]
     for k in ('amplitude', 'frequency', 'phase', 'gust_width', 'gust_x', 'gust_y', 'gust_z'):
         plant_run['wind.' + k] = wm[k]
     traj = {'trajectory.kind': scn.kind, 'duration': scn.duration,

@@ -7,6 +7,7 @@ quad_sim.nodes.launch answers --help from here without importing rclpy.
 from quad_sim.cli import EXIT_DIVERGED, EXIT_OK, EXIT_SILENT, EXIT_USAGE, node_help, Topic
 from quad_sim.config import (config_path, defaults, load_yaml, ParamSpec, PLANT_SPECS,
                              VEHICLE_SPECS)
+from quad_sim.model import MASS_RANGE, MAX_MASS_CHANGES
 from quad_sim.readiness import READY_SUB
 
 NODE_NAME = 'plant_sim'
@@ -48,13 +49,22 @@ RUN_SPECS = (
               2**31 - 1),
     ParamSpec('odom_delay', 'float', 'transport delay of odom (rounded to whole steps)', 's',
               0.0, 1.0),
+    ParamSpec('mass_changes.count', 'int', 'scheduled payload changes in use', '-', 0,
+              MAX_MASS_CHANGES),
+    ParamSpec('mass_changes.times', 'floats', 'times of the payload changes (increasing)', 's',
+              0.0, 1e7, size=MAX_MASS_CHANGES),
+    ParamSpec('mass_changes.masses', 'floats', 'mass from each change on (unused entries: '
+              'any value)', 'kg', 0.0, MASS_RANGE[1], size=MAX_MASS_CHANGES),
 )
 RUN_DEFAULTS = {'duration': 0.0, 'lockstep': True, 'realtime_factor': 1.0,
                 'command_timeout': 5.0, 'failsafe_stale': 0.05, 'failsafe_grace': 0.5,
                 'failsafe_thrust': 0.9,
                 'wait_subscribers': 1, 'odom_noise.pos_std': 0.0, 'odom_noise.att_std': 0.0,
                 'odom_noise.vel_std': 0.0, 'odom_noise.rate_std': 0.0, 'odom_noise.seed': 1,
-                'odom_delay': 0.0}
+                'odom_delay': 0.0, 'mass_changes.count': 0,
+                'mass_changes.times': [0.0] * MAX_MASS_CHANGES,
+                'mass_changes.masses': [0.0] * MAX_MASS_CHANGES}
+LIVE = ('vehicle.mass',)   # the parameters that may change during a run
 PLANT_NODE_SPECS = VEHICLE_SPECS + PLANT_SPECS + RUN_SPECS
 
 
@@ -95,4 +105,4 @@ EXITS = (f'{EXIT_OK} done or stopped, {EXIT_USAGE} bad parameters, {EXIT_SILENT}
 def help_text():
     """Return plant_sim --help."""
     return node_help(NODE_NAME, SUMMARY, TOPICS, PLANT_NODE_SPECS, plant_defaults(),
-                     [s.name for s in PLANT_NODE_SPECS], EXITS)
+                     [s.name for s in PLANT_NODE_SPECS if s.name not in LIVE], EXITS)

@@ -400,5 +400,5 @@ def section(results, figs=None):
         L.append(f'![the model mass against the truth](figures/{os.path.basename(fig)})\n')
     tg = targets(idx) if idx else []
     if tg:
-        L += ['### The targets of issue 11\n'] + tg + ['']
+        L += ['### Targets\n'] + tg + ['']
     return L + _map(results, figs)

@@ -15,6 +15,7 @@ from quad_bsmc import batch
 from quad_bsmc.apps import tune
 from quad_bsmc.controllers import (BSMC_VECTOR_ORDER, Controller, CONTROLLER_NODE,
                                    CONTROLLER_SPECS, default_params, GAIN_NAMES)
+from quad_bsmc.laws import LAWS
 from quad_sim.config import load_param_file, validate
 from quad_sim.scenarios import load_scenarios
 
@@ -96,8 +97,9 @@ def test_bad_scenario_exit_code_2_from_the_command_line(tmp_path):
     p = subprocess.run(cmd[:3] + ['--law', 'bsmcc'], capture_output=True, text=True,
                        timeout=120)
     assert p.returncode == 2
+    known = ', '.join(sorted(LAWS))   # every registered law
     assert p.stderr == ("quad_tune: argument --law: unknown law 'bsmcc' (did you mean 'bsmc'? "
-                        "known: bsc, bsmc, smc) (see --help)\n")
+                        f"known: {known}) (see --help)\n")
 
 
 def test_unknown_validation_scenario_did_you_mean(tmp_path, capsys):

@@ -282,23 +282,32 @@ class Graph:
             time.sleep(0.02)
         return False
 
-    def note_shm(self):
-        """Every SHM_NOTE_PERIOD, add the shared-memory files each running node uses."""
+    def note_shm(self, force=False):
+        """Every SHM_NOTE_PERIOD (or now, if force), add the shared-memory files each running
+        node uses."""
         now = time.monotonic()
-        if now - self._shm_noted < SHM_NOTE_PERIOD:
+        if not force and now - self._shm_noted < SHM_NOTE_PERIOD:
             return
         self._shm_noted = now
         for n, p in self.procs.items():
             if p.returncode is None:
                 self.shm[n] |= shm_of(p.pid)
 
-    def remove_shm_of_killed(self):
-        """Remove the shared-memory files the nodes killed by a signal used, that no live
-        process uses any more (after stop_all); return their names."""
+    def remove_shm_of_run(self):
+        """
+        Remove the shared-memory files the run's nodes used that no live process uses any
+        more (after stop_all); return their names.
+
+        A node killed by a signal removes none of its files, and the ports of the others it
+        had open are not removed by their owners either. A node that stopped cleanly removes
+        its own, but not always: after a controller was SIGKILLed, the final CI run at 49f1ff3
+        found 3 files of the run left (fastrtps_port12167 with its semaphore, and
+        fastrtps_port7003) with every node stopped and no process using them. So every file of
+        the run is a candidate, not only the killed nodes'.
+        """
         names = set()
-        for n, p in self.procs.items():
-            if p.returncode is not None and p.returncode < 0:
-                names |= self.shm[n]
+        for n in self.procs:
+            names |= self.shm[n]
         return remove_orphan_shm(names)
 
     def ended_early(self):
@@ -486,8 +495,9 @@ def run_graph(run, node_params, bag_path, domain_id=None, quiet=False):
             graph.changed.wait(POLL_PERIOD)
             graph.changed.clear()
     finally:
+        graph.note_shm(force=True)
         graph.stop_all()
-        removed = graph.remove_shm_of_killed()
+        removed = graph.remove_shm_of_run()
         if removed:
             info['shm_files_removed'] = removed
         info['peak_rss_mib'] = {n: round(v / 1024.0, 1) for n, v in graph.peak_rss_kib.items()}

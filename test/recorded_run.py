@@ -2,7 +2,8 @@
 One short run through the four-process graph, recorded once per test session.
 
 Test modules that need a real bag (replay, analysis) share it through recorded_run(), so the
-graph is flown only once however many of them run.
+graph is flown only once however many of them run. Beside it, the small ROS helpers the
+node tests share: fresh_domain(), stop(), served_node().
 """
 
 import os
@@ -49,3 +50,30 @@ def stop(proc, timeout=10.0):
                 pass
             proc.wait(timeout=timeout)
     return proc.returncode
+
+
+def served_node(make_node, target, client_name):
+    """
+    Yield (node, client): the node make_node(context=ctx) builds, in a private context on a
+    domain of its own, and a quad_param ParamClient (named client_name) to its parameter
+    services at target, both on one executor; torn down afterwards. Use as a fixture body:
+    `yield from served_node(...)`.
+    """
+    import rclpy
+    from rclpy.executors import SingleThreadedExecutor
+
+    from quad_sim.apps import param as param_cli
+    ctx = rclpy.Context()
+    rclpy.init(context=ctx, domain_id=fresh_domain())
+    node = make_node(context=ctx)
+    me = rclpy.create_node(client_name, context=ctx, start_parameter_services=False)
+    ex = SingleThreadedExecutor(context=ctx)
+    ex.add_node(node)
+    ex.add_node(me)
+    client = param_cli.ParamClient(me, ex, target, timeout=10.0)
+    client.wait(param_cli.ParamClient.SERVICES)
+    yield node, client
+    ex.shutdown()
+    me.destroy_node()
+    node.destroy_node()
+    rclpy.shutdown(context=ctx)

@@ -9,10 +9,8 @@ import math
 
 import numpy as np
 import pytest
-import rclpy
-from rclpy.executors import SingleThreadedExecutor
 
-import domains
+from recorded_run import fresh_domain, served_node
 
 from quad_bsmc import batch, closed_loop
 from quad_bsmc import control_core as cc
@@ -114,7 +112,7 @@ def test_graph_applies_the_schedule_as_in_process(tmp_path):
     params = node_params(scn, over, 'test')
     assert params['plant_sim']['mass_changes.count'] == 1
     code, message, _ = run_graph(run_of(scn, params), params, str(tmp_path / 'run'),
-                                 domains.take(), quiet=True)
+                                 fresh_domain(), quiet=True)
     assert code == 0, message
     run = load_run(str(tmp_path / 'run'))
     assert run.meas.shape == log.meas.shape and (run.meas == log.meas).all()
@@ -126,20 +124,7 @@ def test_graph_applies_the_schedule_as_in_process(tmp_path):
 def plant_node():
     """A PlantNode and a ParamClient to its services, on one executor, private context."""
     from quad_sim.nodes.plant import PlantNode
-    ctx = rclpy.Context()
-    rclpy.init(context=ctx, domain_id=domains.take())
-    node = PlantNode(context=ctx)
-    me = rclpy.create_node('setter', context=ctx, start_parameter_services=False)
-    ex = SingleThreadedExecutor(context=ctx)
-    ex.add_node(node)
-    ex.add_node(me)
-    client = param_cli.ParamClient(me, ex, '/plant_sim', timeout=10.0)
-    client.wait(param_cli.ParamClient.SERVICES)
-    yield node, client
-    ex.shutdown()
-    me.destroy_node()
-    node.destroy_node()
-    rclpy.shutdown(context=ctx)
+    yield from served_node(PlantNode, '/plant_sim', 'setter')
 
 
 def test_live_vehicle_mass_changes_the_plant_only(plant_node):

@@ -22,7 +22,7 @@ from rclpy.executors import SingleThreadedExecutor
 from quad_sim.apps import param as param_cli
 from quad_bsmc.nodes.controller import ControllerNode
 from quad_bsmc.controllers import CONTROLLER_SPECS, default_params
-from recorded_run import fresh_domain, stop
+from recorded_run import fresh_domain, served_node, stop
 
 FLOAT_SPECS = [s for s in CONTROLLER_SPECS if s.kind == 'float']
 STR_SPECS = [s for s in CONTROLLER_SPECS if s.kind == 'str']
@@ -34,22 +34,9 @@ ALL_NAMES = [s.name for s in CONTROLLER_SPECS]
 @pytest.fixture(scope='module')
 def served():
     """A ControllerNode and a ParamClient to its services, on one executor, private context."""
-    ctx = rclpy.Context()
     # a domain of its own: the live tests below have another /bsmc_controller in the
     # session's domain, and two nodes of one name would share the service names
-    rclpy.init(context=ctx, domain_id=fresh_domain())
-    ctrl = ControllerNode(context=ctx)
-    me = rclpy.create_node('fuzzer', context=ctx, start_parameter_services=False)
-    ex = SingleThreadedExecutor(context=ctx)
-    ex.add_node(ctrl)
-    ex.add_node(me)
-    client = param_cli.ParamClient(me, ex, '/bsmc_controller', timeout=10.0)
-    client.wait(param_cli.ParamClient.SERVICES)
-    yield ctrl, client
-    ex.shutdown()
-    me.destroy_node()
-    ctrl.destroy_node()
-    rclpy.shutdown(context=ctx)
+    yield from served_node(ControllerNode, '/bsmc_controller', 'fuzzer')
 
 
 def _snapshot(ctrl):

@@ -157,9 +157,11 @@ def test_missing_topic_and_bad_usage_one_line(publisher):
     assert res.stderr.startswith('quad_topic: topic /nope not in the graph within 1 s '
                                  '(--timeout; topics seen: ')
     assert len(res.stderr.splitlines()) == 1
-    res = _quad_topic(publisher, 'hz', f'{NS}/no_publisher', '--timeout', '2')
+    # 6 s: the new process must first discover the test node's subscriber (usually 0.1-0.3 s,
+    # sometimes about 3 s here; a CI run with 2 s saw the topic missing from the graph)
+    res = _quad_topic(publisher, 'hz', f'{NS}/no_publisher', '--timeout', '6')
     assert (res.returncode, res.stderr) == (
-        2, f'quad_topic: topic {NS}/no_publisher: no publisher matched within 2 s (--timeout)\n')
+        2, f'quad_topic: topic {NS}/no_publisher: no publisher matched within 6 s (--timeout)\n')
     for argv in (['hz', '/x', '--window', '1'], ['list', '/x'], ['echo'],
                  ['hz', '/x', '--once']):
         res = _quad_topic(publisher, *argv)

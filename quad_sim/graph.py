@@ -48,8 +48,20 @@ POLL_PERIOD = 0.05
 # [s] wall time between checks of the processes being stopped: a clean stop takes about
 # 0.1 s here, and a check is one wait4 per process
 STOP_POLL = 0.005
+# [s] wall time between looks at the starting nodes' output (a look is a scan of a few lines)
+STARTED_POLL = 0.02
 RECORDER_START_TIMEOUT = 30.0  # [s] wall time for bag_recorder to open its bag
 READY_TIMEOUT = 120.0  # [s] wall time for the controller and the generator to say they are ready
+# the processes, started at once in this order (the plant loads its kernels while the others
+# start, and waits for them: quad_sim.readiness). Started one after the other (the recorder
+# opened its bag, then the controller and the generator said ready, then the plant), step 0
+# of `quad_bringup --duration 1` came X s after the command, against Y s at once (quad_bench
+# --part startstop, both in one session)
+START_ORDER = ('plant_sim', 'bag_recorder', 'bsmc_controller', 'trajectory_generator')
+# what each node prints once it is up, and how long the supervisor waits for it [s]
+STARTED = {'bag_recorder': ('recording to', RECORDER_START_TIMEOUT),
+           'bsmc_controller': (ready_line('bsmc_controller'), READY_TIMEOUT),
+           'trajectory_generator': (ready_line('trajectory_generator'), READY_TIMEOUT)}
 # [s] wall time a node gets to stop after SIGINT before it is killed: a node waits up to 5 s
 # (ros_common.flush_publishers) for acknowledgements, which a killed subscriber never sends
 STOP_TIMEOUT = 15.0
@@ -270,17 +282,31 @@ class Graph:
                 self.peak_rss_kib[name] = ru.ru_maxrss
         return p.returncode
 
-    def wait_line(self, name, text, timeout, abort=lambda: False):
-        """Wait until a node printed a line containing text; False if it died, timed out or
-        abort() became true."""
-        end = time.monotonic() + timeout
-        while time.monotonic() < end and not abort():
-            if any(text in ln for ln in self.logs[name]):
-                return True
-            if self.poll(name) is not None:
-                return False
-            time.sleep(0.02)
-        return False
+    def wait_started(self, abort):
+        """
+        Wait until every node of STARTED printed its line, each within its timeout from now;
+        return None, or (exit code, message) of the first that died or timed out. Stops
+        waiting (None) when abort() became true or plant_sim exited (the caller reports it).
+        """
+        t0 = time.monotonic()
+        waiting = dict(STARTED)
+        while waiting:
+            if abort() or self.poll('plant_sim') is not None:
+                return None
+            for name, (text, timeout) in list(waiting.items()):
+                if any(text in ln for ln in self.logs[name]):
+                    del waiting[name]
+                    continue
+                rc = self.poll(name)
+                if rc is None and time.monotonic() - t0 < timeout:
+                    continue
+                what = ('no bag' if name == 'bag_recorder' else 'not ready')
+                why = self.last_lines(name) or (
+                    f'{what} after {timeout:g} s' if rc is None else f'exit {rc}')
+                return EXIT_USAGE if rc == EXIT_USAGE else EXIT_FAIL, f'{name} failed: {why}'
+            self.changed.wait(STARTED_POLL)
+            self.changed.clear()
+        return None
 
     def note_shm(self, force=False):
         """Every SHM_NOTE_PERIOD (or now, if force), add the shared-memory files each running
@@ -416,6 +442,8 @@ def run_graph(run, node_params, bag_path, domain_id=None, quiet=False):
     params_path = os.path.join(parent, f'.{os.path.basename(bag_path)}.params.yaml')
     try:
         check_bag_folder(parent, run['duration'])
+        node_params = dict(node_params, plant_sim=dict(
+            {'match_timeout': READY_TIMEOUT}, **node_params['plant_sim']))
         write_params(params_path, node_params, bag_path)
     except (UsageError, ConfigError) as exc:
         return EXIT_USAGE, str(exc), info
@@ -430,36 +458,16 @@ def run_graph(run, node_params, bag_path, domain_id=None, quiet=False):
     old = {s: signal.signal(s, on_signal) for s in (signal.SIGINT, signal.SIGTERM)}
     code, message = EXIT_OK, ''
     try:
-        graph.start('bag_recorder')
-        opened = graph.wait_line('bag_recorder', 'recording to', RECORDER_START_TIMEOUT,
-                                 abort=lambda: stopping['sig'] is not None)
-        if not opened and stopping['sig'] is None:
-            rc = graph.poll('bag_recorder')
-            why = graph.last_lines('bag_recorder') or (
-                f'no bag after {RECORDER_START_TIMEOUT:g} s' if rc is None else f'exit {rc}')
-            return (EXIT_USAGE if rc == EXIT_USAGE else EXIT_FAIL,
-                    f'bag_recorder failed: {why}', info)
-        # the plant starts once its peers are up: their start-up (numba kernels loaded or
-        # compiled, seconds on a busy machine) is not counted against the plant's discovery
-        # timeout (a controller 10 s late to start made it exit 3 on a loaded machine)
-        peers = ('bsmc_controller', 'trajectory_generator')
-        if stopping['sig'] is None:
-            for n in peers:
+        # every node starts at once and the plant starts step 0 when the graph is matched
+        # (quad_sim.readiness); the supervisor watches each node's start-up itself, so the
+        # plant's own wait is as long as the supervisor's (a controller loading or compiling
+        # its kernels on a busy machine is late, not silent)
+        for n in START_ORDER:
+            if stopping['sig'] is None:
                 graph.start(n)
-        for n in peers:
-            if stopping['sig'] is not None:
-                break
-            if not graph.wait_line(n, ready_line(n), READY_TIMEOUT,
-                                   abort=lambda: stopping['sig'] is not None):
-                if stopping['sig'] is not None:
-                    break
-                rc = graph.poll(n)
-                why = graph.last_lines(n) or (
-                    f'not ready after {READY_TIMEOUT:g} s' if rc is None else f'exit {rc}')
-                return (EXIT_USAGE if rc == EXIT_USAGE else EXIT_FAIL, f'{n} failed: {why}',
-                        info)
-        if stopping['sig'] is None:
-            graph.start('plant_sim')
+        failed = graph.wait_started(lambda: stopping['sig'] is not None)
+        if failed is not None:
+            return failed + (info,)
         while True:
             if stopping['sig'] is not None:
                 code = EXIT_SIGNAL_BASE + stopping['sig']
@@ -507,7 +515,8 @@ def run_graph(run, node_params, bag_path, domain_id=None, quiet=False):
         for s, h in old.items():
             signal.signal(s, h)
         if os.path.isdir(bag_path):
-            rec_rc = graph.procs['bag_recorder'].returncode if graph.procs else None
+            rec = graph.procs.get('bag_recorder')
+            rec_rc = rec.returncode if rec is not None else None
             if rec_rc not in (None, 0):
                 info['recovered'] = recover_note(bag_path)
             os.replace(params_path, os.path.join(bag_path, 'run_params.yaml'))

@@ -26,7 +26,6 @@ LATCHED_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=100,
                          reliability=ReliabilityPolicy.RELIABLE,
                          durability=DurabilityPolicy.TRANSIENT_LOCAL)
 ROTOR_NAMES = ['rotor_1', 'rotor_2', 'rotor_3', 'rotor_4']
-MATCH_TIMEOUT = 10.0  # [s] wall time to wait for discovery of peers
 # [s] wall time an idle node's spin waits before it looks at its StopFlag again: a signal's
 # handler runs only when the spin returns to Python, so this is how late a stop begins
 # (0.1 s made the graph's stop wait up to 0.1 s per node; an idle wake-up costs microseconds)

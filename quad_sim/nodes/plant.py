@@ -59,9 +59,9 @@ from quad_sim.messages import odom_msg
 from quad_sim.nodes.plant_spec import LIVE, NODE_NAME, PLANT_NODE_SPECS, plant_defaults
 from quad_sim.readiness import Judge
 from quad_sim.ros_common import (CdrTemplate, current_values, DATA_QOS, declare_specs,
-                                 deserialize_checked, flush_publishers, MATCH_TIMEOUT,
-                                 rotor_joint_template, rotor_joint_values, run_node, SimTime,
-                                 STOP_LOOK, Stopped, Throttle)
+                                 deserialize_checked, flush_publishers, rotor_joint_template,
+                                 rotor_joint_values, run_node, SimTime, STOP_LOOK, Stopped,
+                                 Throttle)
 
 # [s] wall time between looks at the graph's readiness before step 0 (a look is one graph
 # query per endpoint, 0.1 ms each measured here: 0.6 ms for the plant's six); the plant also
@@ -275,19 +275,20 @@ class PlantNode(Node):
         """
         Wait until the graph is matched (quad_sim.readiness: every node of it has matched
         every peer it talks to, both ways; the plant's own minimum is the command publisher
-        and wait_subscribers odom subscribers), at most MATCH_TIMEOUT; log the wait.
+        and wait_subscribers odom subscribers), at most match_timeout; log the wait.
         """
         # the first log line of a process costs 0.08 s here (rclpy's logger and /rosout set
         # up): paid while discovery goes on, not between the match and step 0
         self.get_logger().info('waiting for the graph to match')
         t0 = time.monotonic()
-        deadline = t0 + MATCH_TIMEOUT
+        timeout = self.vals['match_timeout']
+        deadline = t0 + timeout
         while True:
             why = self.judge.waiting_for()
             if not why:
                 break
             if time.monotonic() > deadline:
-                raise PeerSilent(f'the graph is not matched after {MATCH_TIMEOUT:.0f} s: '
+                raise PeerSilent(f'the graph is not matched after {timeout:g} s: '
                                  f'waiting for {why}')
             executor.spin_once(timeout_sec=READY_POLL)
         self.judge.close()

@@ -11,6 +11,7 @@ from quad_sim.model import MASS_RANGE, MAX_MASS_CHANGES
 from quad_sim.readiness import READY_SUB
 
 NODE_NAME = 'plant_sim'
+MATCH_TIMEOUT = 10.0  # [s] default match_timeout: the plant started by hand, its peers running
 RUN_SPECS = (
     ParamSpec('duration', 'float', 'simulated time to run, 0 = until stopped', 's', 0.0, 1e7),
     ParamSpec('lockstep', 'bool', 'wait for the rotor command of every step'),
@@ -18,6 +19,8 @@ RUN_SPECS = (
               0.01, 100.0),
     ParamSpec('command_timeout', 'float', 'lockstep: wall time to wait for a command', 's',
               0.01, 3600.0),
+    ParamSpec('match_timeout', 'float', 'wall time for the graph to match before step 0 '
+              '(quad_bringup: its own start-up timeout)', 's', 0.1, 3600.0),
     ParamSpec('failsafe_stale', 'float', 'real-time: a rotor_cmd older than this is not applied',
               's', 0.0, 60.0),
     ParamSpec('failsafe_grace', 'float', 'real-time: hover thrust until this long after the '
@@ -57,8 +60,8 @@ RUN_SPECS = (
               'any value)', 'kg', 0.0, MASS_RANGE[1], size=MAX_MASS_CHANGES),
 )
 RUN_DEFAULTS = {'duration': 0.0, 'lockstep': True, 'realtime_factor': 1.0,
-                'command_timeout': 5.0, 'failsafe_stale': 0.05, 'failsafe_grace': 0.5,
-                'failsafe_thrust': 0.9,
+                'command_timeout': 5.0, 'match_timeout': MATCH_TIMEOUT, 'failsafe_stale': 0.05,
+                'failsafe_grace': 0.5, 'failsafe_thrust': 0.9,
                 'wait_subscribers': 1, 'odom_noise.pos_std': 0.0, 'odom_noise.att_std': 0.0,
                 'odom_noise.vel_std': 0.0, 'odom_noise.rate_std': 0.0, 'odom_noise.seed': 1,
                 'odom_delay': 0.0, 'mass_changes.count': 0,

@@ -55,8 +55,9 @@ READY_TIMEOUT = 120.0  # [s] wall time for the controller and the generator to s
 # the processes, started at once in this order (the plant loads its kernels while the others
 # start, and waits for them: quad_sim.readiness). Started one after the other (the recorder
 # opened its bag, then the controller and the generator said ready, then the plant), step 0
-# of `quad_bringup --duration 1` came X s after the command, against Y s at once (quad_bench
-# --part startstop, both in one session)
+# of `quad_bringup --duration 1` came 7.6-9.4 s after the command, against 4.9-5.7 s at once
+# (quad_bench --part startstop, three of each alternately in one session, niced beside a
+# test run)
 START_ORDER = ('plant_sim', 'bag_recorder', 'bsmc_controller', 'trajectory_generator')
 # what each node prints once it is up, and how long the supervisor waits for it [s]
 STARTED = {'bag_recorder': ('recording to', RECORDER_START_TIMEOUT),

@@ -27,7 +27,7 @@ setup(
             'bsmc_controller = quad_bsmc.nodes.launch:bsmc_controller',
             'trajectory_generator = quad_sim.nodes.launch:trajectory_generator',
             'bag_recorder = quad_sim.nodes.launch:bag_recorder',
-            'quad_bringup = quad_bsmc.apps.bringup:main',
+            'quad_bringup = quad_bsmc.apps.bringup:run',
             'quad_tune = quad_bsmc.apps.tune:main',
             'quad_param = quad_sim.apps.param:main',
             'quad_topic = quad_sim.apps.topic:main',

@@ -16,7 +16,7 @@ from quad_bsmc.record import Record
 from quad_sim import cdr
 from quad_sim.bag import BagReader
 from quad_sim.config import (defaults, load_param_file, validate, VEHICLE_SPECS)
-from quad_sim.frames import odom_to_state
+from quad_sim.frames import odom_to_state, quat_to_euler
 
 RUN_PARAMS = 'run_params.yaml'
 RUN_INFO = 'run_info.yaml'
@@ -232,6 +232,15 @@ def load_run(bag, progress=None, decode_progress=None):
         truth=np.array([steps.truth[k] for k in keys]) if steps.truth else None,
         diverged=diverged, diverged_at=info.get('diverged_at') if diverged else None,
         info=info, warning=warning, param_events=events, vehicle_source=vehicle_source)
+
+
+def load_kernels():
+    """
+    Load the numba kernels of the analysis. The first kernel called in a process pays
+    numba's own set-up with its cache read (0.7-0.8 s here, then bag_metrics of a 1 s run
+    took 0.13-0.21 s instead of 1.0-1.8 s): quad_bringup pays it while the run flies.
+    """
+    quat_to_euler(1.0, 0.0, 0.0, 0.0, np.empty(3))
 
 
 def bag_metrics(bag):

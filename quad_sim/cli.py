@@ -100,6 +100,9 @@ def split_ros_args(argv):
     return argv, []
 
 
+STEP0_LINE = 'step 0 now'   # plant_sim's log line as its first step begins (quad_sim.graph)
+
+
 def ready_line(node):
     """Return the line a node prints on stdout once it is set up and spinning (its kernels
     compiled, its publishers and subscriptions created): quad_sim.graph waits for it."""

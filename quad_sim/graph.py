@@ -29,7 +29,7 @@ import time
 import yaml
 
 from quad_sim.cli import (EXIT_DIVERGED, EXIT_FAIL, EXIT_OK, EXIT_SILENT, EXIT_USAGE,
-                          GRAPH_NODES, ready_line, signal_name, UsageError)
+                          GRAPH_NODES, ready_line, signal_name, STEP0_LINE, UsageError)
 from quad_sim.config import config_path, ConfigError, load_yaml, nest, ParamSpec, validate
 
 NODES = GRAPH_NODES
@@ -309,6 +309,10 @@ class Graph:
             self.changed.clear()
         return None
 
+    def flying(self):
+        """Return whether plant_sim began its first step."""
+        return any(STEP0_LINE in ln for ln in self.logs['plant_sim'])
+
     def note_shm(self, force=False):
         """Every SHM_NOTE_PERIOD (or now, if force), add the shared-memory files each running
         node uses."""
@@ -425,7 +429,7 @@ def node_env(domain_id=None):
     return env
 
 
-def run_graph(run, node_params, bag_path, domain_id=None, quiet=False):
+def run_graph(run, node_params, bag_path, domain_id=None, quiet=False, flying=None):
     """
     Run the graph; return (exit code, message, run info).
 
@@ -437,6 +441,9 @@ def run_graph(run, node_params, bag_path, domain_id=None, quiet=False):
     :param node_params: node name -> its flat parameters
     :param domain_id: ROS_DOMAIN_ID of the nodes (None: the environment's)
     :param quiet: do not echo the nodes' output
+    :param flying: a callable run in a thread of its own once step 0 has begun, to do work
+        the caller needs after the run while the supervisor only waits (quad_bringup loads
+        its metric kernels there, which cost it 1 s after the run)
     """
     info = dict(run, diverged=False)
     parent = os.path.dirname(os.path.abspath(bag_path))
@@ -470,6 +477,9 @@ def run_graph(run, node_params, bag_path, domain_id=None, quiet=False):
         if failed is not None:
             return failed + (info,)
         while True:
+            if flying is not None and graph.flying():
+                threading.Thread(target=flying, daemon=True).start()
+                flying = None
             if stopping['sig'] is not None:
                 code = EXIT_SIGNAL_BASE + stopping['sig']
                 message = (f'interrupted by {signal_name(stopping["sig"])}: stopped every '

@@ -15,7 +15,7 @@ import os
 import sys
 import time
 
-from quad_bsmc.analysis import bag_metrics
+from quad_bsmc.analysis import bag_metrics, load_kernels
 from quad_bsmc.laws import LAWS
 from quad_bsmc.metrics_table import table
 from quad_bsmc.run_setup import node_params, run_of
@@ -112,7 +112,7 @@ def main(argv=None):
         return EXIT_USAGE
     t0 = time.monotonic()
     code, message, info = run_graph(run_of(scn, node_params), node_params, bag_path,
-                                    args.domain_id, args.quiet)
+                                    args.domain_id, args.quiet, flying=load_kernels)
     wall = time.monotonic() - t0
     if message:
         print(f'quad_bringup: {message}', file=sys.stderr, flush=True)
@@ -138,5 +138,19 @@ def main(argv=None):
     return code
 
 
+def run():
+    """
+    The quad_bringup command: main(), then the process ends without the interpreter's
+    teardown of its modules (numba's, numpy's: 0.43-0.45 s here after the metrics were
+    printed, a third of the time from a 1 s run's last step to exit). Every file is closed
+    by then and no thread is left with work; this process runs no ROS node (rclpy is not
+    imported), so nothing is owed to peers.
+    """
+    code = main()
+    sys.stdout.flush()
+    sys.stderr.flush()
+    os._exit(code)
+
+
 if __name__ == '__main__':
-    sys.exit(main())
+    run()

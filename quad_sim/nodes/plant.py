@@ -51,7 +51,7 @@ from quad_sim import failsafe
 from quad_sim import model as qm
 from quad_sim import sensors
 from quad_sim.cdr import joint_velocity, joint_velocity_msg, ODOM_FIELDS
-from quad_sim.cli import EXIT_DIVERGED, EXIT_SILENT, EXIT_USAGE
+from quad_sim.cli import EXIT_DIVERGED, EXIT_SILENT, EXIT_USAGE, STEP0_LINE
 from quad_sim.config import ConfigError, validate, VEHICLE_SPECS
 from quad_sim.disturbances import wind_array, wind_eval
 from quad_sim.frames import N_ODOM, state_to_odom, step_time, steps_of
@@ -292,7 +292,7 @@ class PlantNode(Node):
                                  f'waiting for {why}')
             executor.spin_once(timeout_sec=READY_POLL)
         self.judge.close()
-        self.get_logger().info(f'step 0 now: the graph is matched ({time.monotonic() - t0:.3f} s '
+        self.get_logger().info(f'{STEP0_LINE}: the graph is matched ({time.monotonic() - t0:.3f} s '
                                'of waiting)')
 
     def run_lockstep(self, executor):

@@ -5,6 +5,7 @@ Benchmark of the lockstep simulation, printed in one run:
     python -m quad_bsmc.apps.bench --duration 20 --repeat 3
     python -m quad_bsmc.apps.bench --part step       # only (2) against its floor
     python -m quad_bsmc.apps.bench --part startstop  # only (4)
+    python -m quad_bsmc.apps.bench --part help       # only (5)
 
 Figures: (1) the core closed loop (plant + BSMC at 1 kHz, quad_bsmc.closed_loop.run_loop) on
 the 50 s circle, in steps/s and us/step, numba compilation excluded (warmed up first); (2)
@@ -18,7 +19,8 @@ run, `quad_bringup --scenario circle --duration 1`: command to exit, command to 
 last step to the bag closed, to every process gone and to exit (wall, read from the lines the
 command prints as they come and from plant_sim's log stamps), each as a share of the whole and
 against the floor of one node process (python started, rclpy imported and initialised, a node
-created and destroyed) measured in the same run.
+created and destroyed) measured in the same run; (5) every node's `--help` as a process
+(target: under 2 s), against a bare interpreter started in the same run (`python -c pass`).
 
 The graph runs with ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST unless the caller set it, on its
 own ROS_DOMAIN_ID (--domain-id, default 100 + pid % 100), with the bag in a temporary
@@ -43,11 +45,13 @@ from quad_bsmc.apps.bench_pingpong import round_trip
 from quad_bsmc import control_core as cc
 from quad_bsmc.controllers import default_params
 from quad_bsmc.run_setup import arrays
+from quad_sim.cli import GRAPH_NODES
 from quad_sim.config import defaults, PLANT_SPECS, VEHICLE_SPECS
 from quad_sim.scenarios import get_scenario
 
 SCENARIO = 'circle'
 PING_PONGS = 5000   # round trips of the floor (quad_bsmc.apps.bench_pingpong)
+HELP_TARGET = 2.0   # [s] a node's --help, command to exit
 _RTF = re.compile(r'done: (\d+) steps \(([\d.]+) s simulated\) in ([\d.]+) s wall, '
                   r'real-time factor ([\d.]+)')
 
@@ -219,15 +223,17 @@ def main(argv=None):
                     help='runs of each part; the best is printed (default 1)')
     ap.add_argument('--domain-id', type=int, default=100 + os.getpid() % 100,
                     help='ROS_DOMAIN_ID of the graph run (default 100 + pid %% 100)')
-    ap.add_argument('--part', choices=('all', 'step', 'startstop'), default='all',
+    ap.add_argument('--part', choices=('all', 'step', 'startstop', 'help'), default='all',
                     help='all figures (default), only the graph step against the ping-pong '
-                    'floor, or only the start and stop of a short run')
+                    "floor, only the start and stop of a short run, or only the nodes' --help")
     args = ap.parse_args(sys.argv[1:] if argv is None else argv)
     if not 0 <= args.domain_id <= 232 or args.duration <= 0 or args.repeat < 1:
         ap.error('need 0 <= --domain-id <= 232, --duration > 0 and --repeat >= 1')
     dt = defaults(PLANT_SPECS, ('vehicle.yaml',), ('plant_sim',))['plant.dt']
     if args.part == 'startstop':
         return startstop_part(args.domain_id)
+    if args.part == 'help':
+        return help_part(args.repeat)
     if args.part == 'all':
         core_rate, core_cpu, core_steps = bench_core(args.repeat)
         print(f'core closed loop (plant + BSMC, {1 / dt:g} Hz, {SCENARIO} '
@@ -258,7 +264,25 @@ def main(argv=None):
         return 0
     print(f'ratio core / graph: {core_rate / graph_rate:,.0f}x (a step through the graph '
           f'takes {core_rate / graph_rate:,.0f} times the in-process step)')
-    return startstop_part(args.domain_id)
+    code = startstop_part(args.domain_id)
+    return code or help_part(args.repeat)
+
+
+def help_part(repeat):
+    """Print each node's --help wall time (best of repeat) against a bare interpreter's."""
+    def best(cmd):
+        walls = []
+        for _ in range(repeat):
+            t0 = time.perf_counter()
+            subprocess.run(cmd, check=True, stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL)
+            walls.append(time.perf_counter() - t0)
+        return min(walls)
+    bare = best([sys.executable, '-c', 'pass'])
+    bindir = os.path.dirname(sys.executable)
+    cells = [f'{n} {best([os.path.join(bindir, n), "--help"]):.2f} s' for n in GRAPH_NODES]
+    print(f'--help of each node (target under {HELP_TARGET:g} s): {", ".join(cells)}; a bare '
+          f'interpreter {bare:.3f} s')
+    return 0
 
 
 def startstop_part(domain_id):

@@ -641,8 +641,8 @@ def test_realtime_failsafe_is_in_the_bag(tmp_path):
     alive) for failsafe_grace + 1 s, then the bag's rotor_speeds show the failsafe as
     quad_sim.failsafe decides it (its timing is proved exactly in test_failsafe.py; this test
     proves the wiring): nominal flight, then hover speed on every rotor for failsafe_grace -
-    failsafe_stale, then the descent speed until commands come back, then nominal again; the
-    plant logs each change at the step the bag shows. Every duration is read from the bag's
+    failsafe_stale, then the descent speed until commands come back, then nominal again (after
+    a hold of the steps the plant decided late, if any); the plant logs each change at the step the bag shows. Every duration is read from the bag's
     stamps, with the tolerance the plant measured (its largest lateness of a step decision)."""
     from quad_bsmc.analysis import load_run
     from quad_sim.model import VehicleParams
@@ -700,7 +700,16 @@ def test_realtime_failsafe_is_in_the_bag(tmp_path):
         hold_steps = runs[i_d - 1][2] if runs[i_d - 1][0] == 'hold' else 0
         k_h = runs[i_d][1] - hold_steps
         assert runs[i_d - 1 - (hold_steps > 0)][0] == 'nominal', runs[flown:i_d + 2]
-        assert i_d + 1 < len(runs) and runs[i_d + 1][0] == 'nominal', runs[i_d - 2:]
+        # commands back: nominal, or first a hold of the steps decided later than
+        # failsafe_stale after the first command came back (the plant's lateness: a run
+        # niced beside a full test run showed descent, 1 step of hold, nominal)
+        i_n = i_d + 1
+        late_steps = int(np.ceil(tol / DT))
+        back_hold = 0
+        if i_n < len(runs) and runs[i_n][0] == 'hold' and runs[i_n][2] <= late_steps:
+            back_hold = runs[i_n][2]
+            i_n += 1
+        assert i_n < len(runs) and runs[i_n][0] == 'nominal', (runs[i_d - 2:], late_steps)
         hold_s = hold_steps * DT
         descent_s = runs[i_d][2] * DT
         report('real-time failsafe', exit=rc, hold_s=round(hold_s, 3),
@@ -713,7 +722,7 @@ def test_realtime_failsafe_is_in_the_bag(tmp_path):
         # descent: from grace after the last command until one comes back after SIGCONT
         assert descent_s >= (measured - grace) * rf - tol, (descent_s, measured, tol)
         # the plant logged each change at the step the bag shows it
-        t_d, t_over = data.t[runs[i_d][1]], data.t[runs[i_d + 1][1]]
+        t_d, t_over = data.t[runs[i_d][1]], data.t[runs[i_n][1]]
         logged = {(m.group(1), m.group(2)) for ln in run.err for m in [re.search(
             r'\[plant_sim\]: failsafe (at|over at) t = ([0-9.]+) s', ln)] if m}
         assert ('at', f'{t_d:.3f}') in logged, (t_d, logged)
@@ -725,7 +734,7 @@ def test_realtime_failsafe_is_in_the_bag(tmp_path):
         # in; the controller answers at most every state, and a stall costs it those it
         # dropped from its queue (at most the silence and the time it took to catch up:
         # the descent and the stale answers after it)
-        check_bag(run.bag, slack=1, controller_slack=runs[i_d][2] + hold_steps
+        check_bag(run.bag, slack=1, controller_slack=runs[i_d][2] + hold_steps + back_hold
                   + int(np.ceil((stale * rf + tol) / DT)))
         check_nothing_left(run)
     finally:

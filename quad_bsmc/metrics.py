@@ -27,6 +27,9 @@ CHATTER_T0 = 5.0      # [s] window start of the chattering index, docs/MODEL.md 
 HFR_CUTOFF = 5.0      # [Hz] docs/MODEL.md 6
 BOUND_T0 = 5.0        # [s] 'bounded' is judged after take-off (docs/MODEL.md 6 window start)
 BOUND_POS = 0.5       # [m] 'bounded': ‖p - p_d‖ stays below this for t >= BOUND_T0
+# [-] of omega_max: a rotor command this close to 0 or to omega_max is at that limit (the
+# allocation's clipped speeds are the limits exactly; this only absorbs rounding)
+SAT_LIMIT_TOL = 1e-9
 
 
 def tracking_errors(meas, ref, att_ref):
@@ -243,6 +246,20 @@ def _last_half(r):
     return float(r.pos_error[half].max()) if half.any() else float('nan')
 
 
+def _saturated_at(r, upper):
+    """Return the share of the steps in which the allocation saturated with a rotor command
+    at omega_max (upper) or at 0 (lower), or None without the run's rotor commands."""
+    if r.rec is None:
+        return None
+    if not len(r.saturated):
+        return 0.0
+    cmd = r.rec.rotor_cmd
+    w_max = r.vehicle['vehicle.omega_max']
+    at = (np.max(cmd, axis=1) >= w_max * (1.0 - SAT_LIMIT_TOL) if upper
+          else np.min(cmd, axis=1) <= w_max * SAT_LIMIT_TOL)
+    return float(np.mean((r.saturated > 0.0) & at))
+
+
 def _rotor_cmd_ok(r):
     cmd = r.rec.rotor_cmd
     return bool(np.all(np.isfinite(cmd)) and np.all(cmd >= 0.0)
@@ -304,6 +321,13 @@ METRICS = (
            '(docs/MODEL.md 1.6)',
            lambda r, m: float(np.mean(r.saturated)) if len(r.saturated) else 0.0,
            shown=True, error=True),
+    Metric('saturation_upper', '-', 'share of the steps in which the allocation saturated with '
+           'a rotor command at omega_max (the upper limit; docs/MODEL.md 1.6); a step with '
+           'rotors at both limits counts here and in saturation_lower; None without the rotor '
+           'commands (compute())', lambda r, m: _saturated_at(r, True), shown=True, error=True),
+    Metric('saturation_lower', '-', 'share of the steps in which the allocation saturated with '
+           'a rotor command at 0 (the lower limit: a rotor stopped; docs/MODEL.md 1.6)',
+           lambda r, m: _saturated_at(r, False), shown=True, error=True),
     Metric('max_rotor_speed', 'rad/s', 'largest applied rotor speed',
            lambda r, m: float(np.max(r.rotor_speeds)) if len(r.rotor_speeds) else 0.0,
            shown=True, decimals=1),

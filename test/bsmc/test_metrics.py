@@ -216,6 +216,28 @@ def test_step_axes_see_a_ramp_of_one_micrometre():
     assert metrics.step_axes(ref) == (0, 2)
 
 
+def test_saturation_splits_into_the_upper_and_the_lower_limit():
+    """Of 10 steps, 3 saturated: one with a rotor at omega_max, one with a rotor at 0, one with
+    both; an unsaturated step with a rotor at 0 is not counted: fraction 0.3, upper 0.2, lower
+    0.2; without the rotor commands (compute()) the split is None."""
+    rec = _record(n=10, perfect=True)
+    from quad_bsmc import control_core as cc
+    w_max = rec.vehicle['vehicle.omega_max']
+    rec.out[2, cc.O_W] = w_max
+    rec.out[5, cc.O_W + 3] = 0.0
+    rec.out[7, cc.O_W:cc.O_W + 2] = (0.0, w_max)
+    rec.out[[2, 5, 7], cc.O_SAT] = 1.0
+    rec.out[9, cc.O_W + 1] = 0.0
+    m = metrics.from_log(rec)
+    assert (m['saturation_fraction'], m['saturation_upper'], m['saturation_lower']) == (
+        0.3, 0.2, 0.2)
+    r = metrics.Run.of_record(rec)
+    plain = metrics.compute(r.t, r.state, r.ref, r.att_ref, r.u_applied, r.rotor_speeds,
+                            r.saturated, r.dt, r.scales)
+    assert plain['saturation_fraction'] == 0.3
+    assert plain['saturation_upper'] is None and plain['saturation_lower'] is None
+
+
 # --- the registry: every entry of metrics.METRICS gets these at once ------------------------------
 
 def _record(n=8000, perfect=False):
@@ -243,6 +265,7 @@ def _record(n=8000, perfect=False):
         out[n // 2, cc.O_SAT] = 1.0
         w = w * (1.0 + 0.01 * np.sin(2 * np.pi * 20.0 * t))[:, None]
         out[:, cc.O_W:cc.O_W + 4] = w
+        out[n // 2, cc.O_W:cc.O_W + 2] = (veh['vehicle.omega_max'], 0.0)  # both limits
     return Record(t=t, meas=meas, ref=ref, att_ref=meas[:, 6:8] if perfect else ref[:, 6:8],
                   out=out, rotor_speeds=w, dt=DT, vehicle=veh)
 

@@ -27,9 +27,10 @@ CHATTER_T0 = 5.0      # [s] window start of the chattering index, docs/MODEL.md 
 HFR_CUTOFF = 5.0      # [Hz] docs/MODEL.md 6
 BOUND_T0 = 5.0        # [s] 'bounded' is judged after take-off (docs/MODEL.md 6 window start)
 BOUND_POS = 0.5       # [m] 'bounded': ‖p - p_d‖ stays below this for t >= BOUND_T0
-# [-] of omega_max: a rotor command this close to 0 or to omega_max is at that limit (the
-# allocation's clipped speeds are the limits exactly; this only absorbs rounding)
-SAT_LIMIT_TOL = 1e-9
+# [-] of omega_max: a rotor command this close to 0 or to omega_max is at that limit: the
+# allocation bounds the squared speeds, whose rounding (about 1e-16 omega_max^2) leaves a
+# rotor at the lower limit at up to 1.3e-9 omega_max (measured on the SMC circle)
+SAT_LIMIT_TOL = 1e-6
 
 
 def tracking_errors(meas, ref, att_ref):
@@ -323,8 +324,8 @@ METRICS = (
            shown=True, error=True),
     Metric('saturation_upper', '-', 'share of the steps in which the allocation saturated with '
            'a rotor command at omega_max (the upper limit; docs/MODEL.md 1.6); a step with '
-           'rotors at both limits counts here and in saturation_lower; None without the rotor '
-           'commands (compute())', lambda r, m: _saturated_at(r, True), shown=True, error=True),
+           'rotors at both limits counts here and in saturation_lower, one whose yaw part moved '
+           'the rotor back inside in neither; None without the rotor commands (compute())', lambda r, m: _saturated_at(r, True), shown=True, error=True),
     Metric('saturation_lower', '-', 'share of the steps in which the allocation saturated with '
            'a rotor command at 0 (the lower limit: a rotor stopped; docs/MODEL.md 1.6)',
            lambda r, m: _saturated_at(r, False), shown=True, error=True),

@@ -4,7 +4,9 @@ plant_sim: the quadrotor plant as a ROS 2 node.
 Lockstep (default): publish odom, the rotor speeds applied at step k-1, /clock and the
 disturbance of step k (odom first: the controller's answer is what the step waits for, the
 others go out while it computes), wait for the rotor_cmd stamped with step k and integrate to
-step k+1 (the last step's applied speeds go out before the final flush).
+step k+1 (the last step's applied speeds go out before the final flush). A command whose stamp
+is no state's (off the step grid, or after the current step: stamped by another clock) is
+counted and warned of as such, and a lockstep timeout after one names it instead of silence.
 Real-time mode: paced by the wall clock, the latest command is applied while it is fresh:
 received at most failsafe_stale ago (wall) and answering a state at most failsafe_stale old
 (simulated time; the answers a stalled controller gives to its backlog are counted as stale,
@@ -142,6 +144,10 @@ class PlantNode(Node):
         self.max_late = 0.0       # [s] wall: the latest a real-time step was decided
         self.refused = Throttle()
         self.stale = 0
+        # commands whose stamp is no state's (not a step time, or after the current step: a
+        # controller stamping with its own clock); counted in stale too (lockstep)
+        self.unmatched = Throttle()
+        self.unmatched_last = None   # [ns] the latest such stamp
         self._o = np.zeros(N_ODOM)
         self._o_meas = np.zeros(N_ODOM)
         self._o_pub = np.zeros(N_ODOM)
@@ -208,6 +214,11 @@ class PlantNode(Node):
                                           'refused so far')
             return
         w = np.array(w)
+        now_ns = self.k * self.dt_ns
+        if t < 0 or t > now_ns or t % self.dt_ns:
+            self.unmatched_last = t
+            if self.unmatched.hit():
+                self.get_logger().warning(self.unmatched_text())
         if self.vals['lockstep']:
             if t == self.k * self.dt_ns:
                 self._cmd = w
@@ -265,6 +276,12 @@ class PlantNode(Node):
                                  rotor_joint_values(self._w, self.vehicle.b_drag))
             self._speeds_due = None
 
+    def unmatched_text(self):
+        """Return the line on the commands whose stamps matched no state."""
+        return (f'{self.unmatched.count} rotor_cmd with stamps matching no state: latest '
+                f'{_seconds(self.unmatched_last)} s, expected {_seconds(self.k * self.dt_ns)} '
+                "s; stamp with the odometry's header.stamp")
+
     def silent_peer(self):
         """Return the names of the nodes publishing rotor_cmd (or a hint if there are none)."""
         names = sorted({i.node_name for i in self.get_publishers_info_by_topic(
@@ -301,14 +318,18 @@ class PlantNode(Node):
             self._cmd = None
             self.publish_state()
             deadline = time.monotonic() + timeout
+            unmatched = self.unmatched.count
             while self._cmd is None:
                 if self.stop is not None and self.stop.is_set:
                     raise Stopped()
                 left = deadline - time.monotonic()
                 if left <= 0.0:
-                    raise PeerSilent(
-                        f'no rotor_cmd for t = {self.k * self.dt_ns * 1e-9:.3f} s within '
-                        f'{timeout:g} s: silent node: {self.silent_peer()}')
+                    head = (f'no rotor_cmd for t = {self.k * self.dt_ns * 1e-9:.3f} s within '
+                            f'{timeout:g} s')
+                    if self.unmatched.count > unmatched:   # it answered, with a wrong stamp
+                        raise PeerSilent(f'{head}: {self.unmatched_text()} (from '
+                                         f'{self.silent_peer()})')
+                    raise PeerSilent(f'{head}: silent node: {self.silent_peer()}')
                 executor.spin_once(timeout_sec=min(left, STOP_LOOK))
             self.apply(self._cmd)
 
@@ -380,6 +401,11 @@ class PlantNode(Node):
         flush_publishers([p for p in pubs if p is not None], timeout)
 
 
+def _seconds(ns):
+    """Return a stamp [ns] in seconds as text: 3 decimals on the millisecond grid, else 9."""
+    return f'{ns * 1e-9:.3f}' if ns % 1_000_000 == 0 else f'{ns * 1e-9:.9f}'
+
+
 def _make_node(stop):
     node = PlantNode()
     node.stop = stop
@@ -402,6 +428,8 @@ def _run(node, executor, stop):
             f'done: {node.k} steps ({node.k * node.dt:.3f} s simulated) in {wall:.2f} s wall, '
             f'real-time factor {node.k * node.dt / max(wall, 1e-9):.2f}; refused commands '
             f'{node.refused.count}, stale commands {node.stale}{node.lateness()}')
+        if node.unmatched.count:
+            node.get_logger().warning(node.unmatched_text())
     except Stopped:
         node.flush()
         node.get_logger().info(f'stopped at t = {node.k * node.dt:.3f} s{node.lateness()}')

@@ -621,6 +621,42 @@ def test_plant_refuses_non_finite_negative_and_wrong_length_commands(plant_graph
     assert plant.refused.count == 24
 
 
+def test_plant_names_commands_whose_stamps_match_no_state(plant_graph):
+    """A controller that answers every odom with rotor_cmd stamped by the wall clock (here
+    1797583.2 s) is not reported as silent: the lockstep timeout names the count of commands
+    whose stamps matched no state, the latest stamp and the one expected, and how to stamp;
+    the first one is warned of when it arrives. One that does not answer at all is still
+    'silent node'."""
+    from quad_sim.nodes.plant import PeerSilent
+    plant, ex, pub, log, clock = plant_graph
+    h = plant.vehicle.hover_speed()
+    wall_ns = 1_797_583_200_000_000
+    answering = [True]
+    stamper = rclpy.create_node('stamper', context=plant.context)
+
+    def answer(msg):
+        if answering[0]:
+            pub.publish(_joint(wall_ns, [h] * 4))
+    stamper.create_subscription(Odometry, 'odom', answer, DATA_QOS)
+    ex.add_node(stamper)
+    assert _spin_until(ex, lambda: plant.pub_odom.get_subscription_count() >= 1)
+    plant.vals['command_timeout'] = 1.0
+    expected = ("1 rotor_cmd with stamps matching no state: latest 1797583.200 s, expected "
+                "0.000 s; stamp with the odometry's header.stamp")
+    with pytest.raises(PeerSilent) as exc:
+        plant.run_lockstep(ex)
+    assert str(exc.value) == f'no rotor_cmd for t = 0.000 s within 1 s: {expected} (from tester)'
+    assert (plant.unmatched.count, plant.stale, plant.k) == (1, 1, 0)
+    assert log.warnings('matching no state') == [expected]
+    answering[0] = False
+    with pytest.raises(PeerSilent) as exc:
+        plant.run_lockstep(ex)
+    assert str(exc.value) == 'no rotor_cmd for t = 0.000 s within 1 s: silent node: tester'
+    assert plant.unmatched.count == 1
+    ex.remove_node(stamper)
+    stamper.destroy_node()
+
+
 def test_plant_survives_rotor_cmd_bytes_that_are_not_cdr(plant_graph):
     """Bytes that are not a JointState on rotor_cmd should be refused and counted like any
     bad command, without stopping the plant."""

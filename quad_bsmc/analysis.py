@@ -201,11 +201,15 @@ def load_run(bag, progress=None, decode_progress=None):
                                       steps.refs)
     if not odom:
         raise ValueError(f'{bag}: no odometry messages')
-    keys = sorted(k for k in odom if k in att and k in speeds and k in refs
+    # a controller of one's own (quad_bringup --controller-cmd) may publish only rotor_cmd:
+    # without attitude_reference or controller_state, what needs them is not available
+    missing = tuple(name for name, got in (('attitude_reference', att),
+                                           ('controller_state', state)) if not got)
+    keys = sorted(k for k in odom if k in speeds and k in refs and (not att or k in att)
                   and (not steps.truth or k in steps.truth))
     if not keys:
-        raise ValueError(f'{bag}: no step has odometry, reference, attitude_reference and '
-                         'rotor_speeds (and ground_truth, if recorded) together')
+        raise ValueError(f'{bag}: no step has odometry, reference and rotor_speeds (and '
+                         'attitude_reference and ground_truth, if recorded) together')
     n = len(keys)
     dt_ns = keys[1] - keys[0] if n > 1 else 1_000_000
     warning = reader.warning
@@ -225,13 +229,14 @@ def load_run(bag, progress=None, decode_progress=None):
         t=np.array([k * 1e-9 for k in keys]),
         meas=np.array([odom[k] for k in keys]),
         ref=np.array([refs[k] for k in keys]),
-        att_ref=np.array([att[k] for k in keys]),
+        att_ref=np.array([att[k] for k in keys]) if att else np.full((n, 2), np.nan),
         out=out,
         rotor_speeds=np.array([speeds[k] for k in keys]),
         dt=dt_ns * 1e-9, vehicle=vehicle,
         truth=np.array([steps.truth[k] for k in keys]) if steps.truth else None,
         diverged=diverged, diverged_at=info.get('diverged_at') if diverged else None,
-        info=info, warning=warning, param_events=events, vehicle_source=vehicle_source)
+        info=info, warning=warning, param_events=events, vehicle_source=vehicle_source,
+        missing=missing)
 
 
 def bag_metrics(bag):

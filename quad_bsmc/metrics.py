@@ -283,6 +283,10 @@ class Metric:
     :param shown: shown in quad_bringup's and quad_analyze's tables and compared A/B
     :param decimals: decimals of the shown number (quad_bsmc.metrics_table.fmt)
     :param error: an error metric: meaningless (shown as 'diverged') for a diverged run
+    :param needs: the topics of a bag it needs besides odom, reference and rotor_speeds
+        ('attitude_reference', 'controller_state'): in a bag without one (Record.missing) it
+        is None, and the metrics dict's 'not_available' says why
+    :param needs_parts: the parts of a dict value that need them (() : the whole value)
     """
 
     key: str
@@ -295,20 +299,31 @@ class Metric:
     shown: bool = False
     decimals: int = 4
     error: bool = False
+    needs: tuple = ()
+    needs_parts: tuple = ()
 
 
 _TOTAL = AXES + ('total',)
+# roll and pitch are measured against attitude_reference; the total sums them
+_ATT = {'needs': ('attitude_reference',), 'needs_parts': ('phi', 'theta', 'total')}
+_STATE = {'needs': ('controller_state',)}   # the allocation's flag and the rotor commands
+NOT_AVAILABLE = {   # why, per topic a bag may lack (Metric.needs)
+    'attitude_reference': 'no attitude_reference in the bag (the desired roll and pitch the '
+                          'errors are taken against)',
+    'controller_state': "no controller_state in the bag (the allocation's saturation flag and "
+                        'rotor commands)',
+}
 _STEP_UNIT = 'rise_time, settling_time [s], overshoot [-]'
 METRICS = (
     Metric('iae', 'm s (x, y, z), rad s (phi, theta, psi)',
            'integral of |e| per axis, total = plain sum of the six (docs/MODEL.md 4.2)',
-           lambda r, m: r.integrals[0], _TOTAL, shown=True, error=True),
+           lambda r, m: r.integrals[0], _TOTAL, shown=True, error=True, **_ATT),
     Metric('ise', 'm^2 s (x, y, z), rad^2 s (phi, theta, psi)',
            'integral of e^2 per axis, total = plain sum (docs/MODEL.md 4.2)',
-           lambda r, m: r.integrals[1], _TOTAL, shown=True, error=True),
+           lambda r, m: r.integrals[1], _TOTAL, shown=True, error=True, **_ATT),
     Metric('itae', 'm s^2 (x, y, z), rad s^2 (phi, theta, psi)',
            'integral of t |e| per axis, total = plain sum (docs/MODEL.md 4.2)',
-           lambda r, m: r.integrals[2], _TOTAL, shown=True, error=True),
+           lambda r, m: r.integrals[2], _TOTAL, shown=True, error=True, **_ATT),
     Metric('chattering_index', '1/s', 'CI: mean normalised total-variation rate of the applied '
            'U1..U4 over t >= CHATTER_T0 (docs/MODEL.md 6); NaN with fewer than 4 steps there',
            lambda r, m: r.chatter[0], shown=True, error=True),
@@ -321,14 +336,15 @@ METRICS = (
     Metric('saturation_fraction', '-', 'share of the steps in which the allocation saturated '
            '(docs/MODEL.md 1.6)',
            lambda r, m: float(np.mean(r.saturated)) if len(r.saturated) else 0.0,
-           shown=True, error=True),
+           shown=True, error=True, **_STATE),
     Metric('saturation_upper', '-', 'share of the steps in which the allocation saturated with '
            'a rotor command at omega_max (the upper limit; docs/MODEL.md 1.6); a step with '
            'rotors at both limits counts here and in saturation_lower, one whose yaw part moved '
-           'the rotor back inside in neither; None without the rotor commands (compute())', lambda r, m: _saturated_at(r, True), shown=True, error=True),
+           'the rotor back inside in neither; None without the rotor commands (compute())', lambda r, m: _saturated_at(r, True), shown=True, error=True,
+           **_STATE),
     Metric('saturation_lower', '-', 'share of the steps in which the allocation saturated with '
            'a rotor command at 0 (the lower limit: a rotor stopped; docs/MODEL.md 1.6)',
-           lambda r, m: _saturated_at(r, False), shown=True, error=True),
+           lambda r, m: _saturated_at(r, False), shown=True, error=True, **_STATE),
     Metric('max_rotor_speed', 'rad/s', 'largest applied rotor speed',
            lambda r, m: float(np.max(r.rotor_speeds)) if len(r.rotor_speeds) else 0.0,
            shown=True, decimals=1),
@@ -353,10 +369,10 @@ METRICS = (
     Metric('chattering_index_cmd', '1/s', 'chattering index of the commanded inputs (re-mixed '
            'rotor commands; differs from the applied ones with motor lag)',
            lambda r, m: chattering(r.t, remix(r.rec.rotor_cmd, r.vehicle), r.dt,
-                                   r.scales)[0], extended=True),
+                                   r.scales)[0], extended=True, **_STATE),
     Metric('s_sign_changes', '1/s', 'sign changes per second of each sliding variable over '
            't >= CHATTER_T0 (about 1/dt in sliding mode with sample-rate switching)',
-           lambda r, m: _sign_changes(r), AXES, extended=True),
+           lambda r, m: _sign_changes(r), AXES, extended=True, **_STATE),
     Metric('max_pos_error_after_t0', 'm', 'largest ‖p - p_d‖ for t >= BOUND_T0',
            lambda r, m: float(r.pos_error[r.late].max()) if r.late.any() else float('nan'),
            extended=True),
@@ -369,7 +385,7 @@ METRICS = (
            lambda r, m: float(np.abs(r.state[:, 6:8]).max()) if len(r.t) else float('nan'),
            extended=True),
     Metric('rotor_cmd_ok', '-', 'the rotor commands stayed finite and inside [0, omega_max]',
-           lambda r, m: _rotor_cmd_ok(r), extended=True),
+           lambda r, m: _rotor_cmd_ok(r), extended=True, **_STATE),
     Metric('bounded', '-', 'bounded(): no divergence, rotor commands ok, ‖p - p_d‖ <= '
            'BOUND_POS for t >= BOUND_T0',
            lambda r, m: bounded(m, r.t[-1] if len(r.t) else 0.0), extended=True),
@@ -379,12 +395,26 @@ BY_KEY = {x.key: x for x in METRICS}
 
 def evaluate(run, extended=False):
     """Return the metrics dict of a Run: every METRICS entry in order (the extended ones only
-    if extended), each where its when() allows."""
-    m = {}
+    if extended), each where its when() allows; what needs a topic the run's bag lacks is None,
+    and 'not_available' ({dotted key: reason}, only then) says why."""
+    m, na = {}, {}
+    missing = run.rec.missing if run.rec is not None else ()
     for x in METRICS:
         if (x.extended and not extended) or (x.when is not None and not x.when(run, extended)):
             continue
-        m[x.key] = x.value(run, m)
+        v = x.value(run, m)
+        gone = [t for t in x.needs if t in missing]
+        if gone:
+            why = '; '.join(NOT_AVAILABLE[t] for t in gone)
+            if x.needs_parts:
+                v = dict(v, **{p: None for p in x.needs_parts})
+                na.update({f'{x.key}.{p}': why for p in x.needs_parts})
+            else:
+                v = None
+                na[x.key] = why
+        m[x.key] = v
+    if na:
+        m['not_available'] = na
     return m
 
 

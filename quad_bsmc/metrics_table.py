@@ -78,6 +78,8 @@ class Field(NamedTuple):
         """Return the field's text for the metrics dict m."""
         if self.error and m.get('diverged'):
             return 'diverged'
+        if self.key in (m.get('not_available') or {}):
+            return 'n/a'
         return self.show(self.value(m))
 
 
@@ -220,6 +222,18 @@ def _step_reasons(ms, fields):
     return [text[k] for k in ('none', 'rise_time', 'settling_time') if k in kinds]
 
 
+def _not_available(ms, fields):
+    """Return why the fields shown as 'n/a' are not available (the metrics dicts'
+    'not_available', quad_bsmc.metrics.evaluate), one line per reason."""
+    keys = {f.key for f in fields}
+    by_why = {}
+    for m in ms:
+        for key, why in (m.get('not_available') or {}).items():
+            if key in keys and key not in by_why.setdefault(why, []):
+                by_why[why].append(key)
+    return [f'n/a ({", ".join(k)}): {why}' for why, k in by_why.items()]
+
+
 def _notes(ms, markdown, fields=()):
     """Return the footnotes: the step of the chattering index, the reason of every value
     of fields shown as nan or '-'."""
@@ -232,4 +246,5 @@ def _notes(ms, markdown, fields=()):
            for m in ms):
         out.append(f'nan: fewer than 4 steps in the chattering window t >= {CHATTER_T0:g} s')
     out += _step_reasons(ms, fields)
+    out += _not_available(ms, fields)
     return ('\n' if markdown and out else '') + ''.join(f'{line}\n' for line in out)

@@ -39,6 +39,8 @@ class Record:
     :param warning: one line on what of a damaged bag could not be read, or None
     :param param_events: parameter changes, list of (t [s], node, name, new value)
     :param vehicle_source: the file the vehicle parameters came from ('' = config defaults)
+    :param missing: the topics a bag lacks of 'attitude_reference' (att_ref is then NaN) and
+        'controller_state' (out is NaN): the metrics that need them are not available
     """
 
     t: np.ndarray
@@ -57,6 +59,7 @@ class Record:
     warning: str = None
     param_events: list = field(default_factory=list)
     vehicle_source: str = ''
+    missing: tuple = ()
 
     @property
     def state(self):

@@ -21,7 +21,7 @@ from quad_bsmc.metrics_table import table
 from quad_bsmc.run_setup import node_params, run_of
 from quad_bsmc.apps.suite import main_from_bringup
 from quad_sim.bag import BagError
-from quad_sim.cli import EXIT_FAIL, EXIT_USAGE, json_text, UsageParser
+from quad_sim.cli import about, EXIT_FAIL, EXIT_USAGE, json_text, UsageParser
 from quad_sim.config import ConfigError, load_param_file
 from quad_sim.graph import run_graph
 from quad_sim.scenarios import get_scenario
@@ -122,7 +122,7 @@ def main(argv=None):
     try:
         m = bag_metrics(bag_path)
     except (BagError, ValueError, OSError) as exc:
-        print(f'quad_bringup: cannot analyse {bag_path}: {exc}', file=sys.stderr)
+        print(f'quad_bringup: cannot analyse {about(bag_path, exc)}', file=sys.stderr)
         return code or EXIT_FAIL
     m['wall_time_s'] = wall
     print(f'scenario {scn.name}, law {node_params["bsmc_controller"]["law"]}, mass '

@@ -284,6 +284,45 @@ def test_truncated_bag_recovered_with_one_line(run_bag, tmp_path):
     assert m['duration_s'] == pytest.approx(len(run.t) * run.dt)
 
 
+def test_bag_without_controller_topics_marks_what_it_cannot_compute(run_bag, tmp_path):
+    """Given the run's bag without attitude_reference and controller_state (a controller of
+    one's own publishes rotor_cmd only), the analysis works from odom, reference and
+    rotor_speeds: the position and yaw errors, chattering and rotor speeds equal the full
+    bag's; roll, pitch and the totals and the saturation fractions are null in --json with the
+    reason in not_available, and 'n/a' in the table with one line per reason."""
+    bag = tmp_path / 'mine'
+    src = BagReader(str(run_bag))
+    drop = {'/attitude_reference', '/controller_state'}
+    with BagWriter(str(bag)) as w:
+        ids = {t: w.add_topic(t, ty) for t, ty in src.topics.items() if t not in drop}
+        for topic, log_ns, data in src.messages():
+            if topic not in drop:
+                w.write(ids[topic], log_ns, data)
+    for f in ('run_info.yaml', 'run_params.yaml'):
+        shutil.copy(run_bag / f, bag / f)
+    full = json.loads(_cli(run_bag, '--json')[1])
+    rc, out, err = _cli(bag, '--json')
+    assert rc == 0, err
+    m = json.loads(out)
+    for key in ('ise', 'iae', 'itae'):
+        for ax in ('x', 'y', 'z', 'psi'):
+            assert m[key][ax] == full[key][ax], (key, ax)
+        for part in ('phi', 'theta', 'total'):
+            assert m[key][part] is None and full[key][part] > 0.0
+            assert 'no attitude_reference in the bag' in m['not_available'][f'{key}.{part}']
+    for key in ('chattering_index', 'max_rotor_speed', 'duration_s', 'tv', 'hfr'):
+        assert m[key] == full[key], key
+    for key in ('saturation_fraction', 'saturation_upper', 'saturation_lower'):
+        assert m[key] is None and full[key] == 0.0, key
+        assert m['not_available'][key].startswith('no controller_state in the bag')
+    assert 'not_available' not in full
+    rc, out, _ = _cli(bag)
+    rows = {ln.split()[0]: ln.split()[1] for ln in out.splitlines() if len(ln.split()) == 2}
+    assert rows['iae.phi'] == rows['saturation_fraction'] == 'n/a'
+    assert rows['iae.x'] == f'{full["iae"]["x"]:.4f}'
+    assert sum(ln.startswith('n/a (') for ln in out.splitlines()) == 2, out
+
+
 def test_diverged_run_is_marked(run_bag, tmp_path):
     """A run with diverged: true in run_info.yaml is marked DIVERGED (with its time) and
     its error integrals are not printed; --json says diverged: true."""

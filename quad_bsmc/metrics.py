@@ -340,8 +340,8 @@ METRICS = (
     Metric('saturation_upper', '-', 'share of the steps in which the allocation saturated with '
            'a rotor command at omega_max (the upper limit; docs/MODEL.md 1.6); a step with '
            'rotors at both limits counts here and in saturation_lower, one whose yaw part moved '
-           'the rotor back inside in neither; None without the rotor commands (compute())', lambda r, m: _saturated_at(r, True), shown=True, error=True,
-           **_STATE),
+           'the rotor back inside in neither; None without the rotor commands (compute())',
+           lambda r, m: _saturated_at(r, True), shown=True, error=True, **_STATE),
     Metric('saturation_lower', '-', 'share of the steps in which the allocation saturated with '
            'a rotor command at 0 (the lower limit: a rotor stopped; docs/MODEL.md 1.6)',
            lambda r, m: _saturated_at(r, False), shown=True, error=True, **_STATE),

@@ -14,11 +14,16 @@ Exit codes: 0 done, 1 a node failed (named on stderr), 2 bad input or an unusabl
 is stopped and the bag is closed).
 
 The command line (quad_bringup) is quad_bsmc.apps.bringup; this module knows no control law:
-the controller is one node of the graph, named by its module.
+the controller is one node of the graph, named by its module, or a command of the user's
+(commands=, quad_bringup --controller-cmd) started in its place with the same ROS arguments
+and supervised, recorded and stopped like the others. Such a command prints no ready line: the
+plant is started without waiting for one, and its readiness judge (quad_sim.readiness) waits
+for what it matches itself (the command's rotor_cmd publisher and odom subscription).
 """
 
 import math
 import os
+import shlex
 import signal
 import subprocess
 import sys
@@ -205,9 +210,18 @@ def remove_orphan_shm(names):
     return removed
 
 
-def write_params(path, node_params, bag_path):
-    """Write one ROS parameter YAML holding every node's parameters (use_sim_time on)."""
+def write_params(path, node_params, bag_path, shared=None):
+    """
+    Write one ROS parameter YAML holding every node's parameters (use_sim_time on).
+
+    :param shared: flat parameters for every node (a '/**' section, first, so that a node's
+        own section wins), with use_sim_time on; None: no such section
+    """
     doc = {}
+    if shared is not None:
+        body = nest(shared)
+        body['use_sim_time'] = True
+        doc['/**'] = {'ros__parameters': body}
     for node, flat in node_params.items():
         body = nest(flat)
         body['use_sim_time'] = True
@@ -217,14 +231,28 @@ def write_params(path, node_params, bag_path):
         yaml.safe_dump(doc, f, sort_keys=False)
 
 
+def command_label(argv):
+    """Return how a user's command is named in the messages: 'controller command NAME'
+    (NAME: the last word of it that names a file, else its first word)."""
+    files = [a for a in argv if os.path.sep in a or os.path.isfile(a)]
+    return f'controller command {os.path.basename(files[-1] if files else argv[0])}'
+
+
 class Graph:
     """The four processes, started and stopped together."""
 
-    def __init__(self, params_path, env, quiet):
-        """Prepare (nothing starts yet)."""
+    def __init__(self, params_path, env, quiet, commands=None):
+        """
+        Prepare (nothing starts yet).
+
+        :param commands: node name -> the argv of a user's command started in its place
+        """
         self.params_path = params_path
         self.env = env
         self.quiet = quiet
+        self.commands = dict(commands or {})
+        self.labels = {n: command_label(self.commands[n]) if n in self.commands else n
+                       for n in NODES}
         self.procs = {}
         self.logs = {n: [] for n in NODES}
         self.peak_rss_kib = {}
@@ -236,8 +264,9 @@ class Graph:
 
     def start(self, name):
         """Start one node process."""
-        cmd = [sys.executable, '-m', MODULES[name], '--ros-args', '--params-file',
-               self.params_path]
+        cmd = (list(self.commands[name]) if name in self.commands
+               else [sys.executable, '-m', MODULES[name]])
+        cmd += ['--ros-args', '--params-file', self.params_path]
         p = subprocess.Popen(cmd, env=self.env, stdout=subprocess.PIPE,
                              stderr=subprocess.STDOUT, start_new_session=True, text=True,
                              bufsize=1)
@@ -254,7 +283,7 @@ class Graph:
                 self.recorder_stopping = line
             if not self.quiet:
                 with self._echo:  # one write per line: the nodes' lines never interleave
-                    sys.stderr.write(f'[{name}] {line}\n')
+                    sys.stderr.write(f'[{self.labels[name]}] {line}\n')
                     sys.stderr.flush()
             if self.recorder_stopping is not None:
                 self.changed.set()
@@ -328,6 +357,13 @@ class Graph:
 
     def describe_exit(self, name, rc):
         """Return what happened to a node, for the one line quad_bringup prints."""
+        label = self.labels[name]
+        if name in self.commands:
+            tail = self.last_lines(name, 1)
+            if rc is not None and rc < 0:
+                return f'{label} was killed by {signal_name(-rc)}'
+            return (f'{label} exited (code {rc}) before the end of the run (it must run until '
+                    'SIGINT)' + (f': {tail}' if tail else ''))
         if rc is None:  # bag_recorder printed 'bag_recorder: stopping on SIGTERM: ...'
             how = self.recorder_stopping[len(RECORDER_STOPPING):].split(':', 1)[0].strip()
             return ' '.join(w for w in (name, 'stopped', how, 'before the end of the run') if w)
@@ -398,7 +434,28 @@ def node_env(domain_id=None):
     return env
 
 
-def run_graph(run, node_params, bag_path, domain_id=None, quiet=False):
+def check_command(text, option='--controller-cmd'):
+    """
+    Return the argv of a user's command line (shell words, shlex), checked before anything
+    starts: not empty, its program found (on PATH, or a file that can be executed).
+
+    :raises UsageError: one line naming the option and the problem
+    """
+    import shutil
+    try:
+        argv = shlex.split(text)
+    except ValueError as exc:
+        raise UsageError(f'{option}: {exc}: {text!r}') from None
+    if not argv:
+        raise UsageError(f'{option}: empty command')
+    if shutil.which(argv[0]) is None:
+        raise UsageError(f'{option}: {argv[0]!r}: no such program (not on PATH, or not an '
+                         'executable file)')
+    return argv
+
+
+def run_graph(run, node_params, bag_path, domain_id=None, quiet=False, commands=None,
+              shared=None):
     """
     Run the graph; return (exit code, message, run info).
 
@@ -410,18 +467,20 @@ def run_graph(run, node_params, bag_path, domain_id=None, quiet=False):
     :param node_params: node name -> its flat parameters
     :param domain_id: ROS_DOMAIN_ID of the nodes (None: the environment's)
     :param quiet: do not echo the nodes' output
+    :param commands: node name -> argv of a user's command to start in its place (check_command)
+    :param shared: parameters for every node (write_params), e.g. those a user's command needs
     """
     info = dict(run, diverged=False)
     parent = os.path.dirname(os.path.abspath(bag_path))
     params_path = os.path.join(parent, f'.{os.path.basename(bag_path)}.params.yaml')
     try:
         check_bag_folder(parent, run['duration'])
-        write_params(params_path, node_params, bag_path)
+        write_params(params_path, node_params, bag_path, shared)
     except (UsageError, ConfigError) as exc:
         return EXIT_USAGE, str(exc), info
     except OSError as exc:
         return EXIT_USAGE, f'{params_path}: cannot write: {exc.strerror or exc}', info
-    graph = Graph(params_path, node_env(domain_id), quiet)
+    graph = Graph(params_path, node_env(domain_id), quiet, commands)
     stopping = {'sig': None}
 
     def on_signal(signum, frame):
@@ -445,10 +504,15 @@ def run_graph(run, node_params, bag_path, domain_id=None, quiet=False):
         peers = ('bsmc_controller', 'trajectory_generator')
         if stopping['sig'] is None:
             for n in peers:
-                graph.start(n)
+                try:
+                    graph.start(n)
+                except OSError as exc:   # a user's command that cannot be run
+                    return EXIT_USAGE, f'{graph.labels[n]}: cannot start: {exc}', info
         for n in peers:
             if stopping['sig'] is not None:
                 break
+            if n in graph.commands:   # a user's command prints no ready line
+                continue
             if not graph.wait_line(n, ready_line(n), READY_TIMEOUT,
                                    abort=lambda: stopping['sig'] is not None):
                 if stopping['sig'] is not None:
@@ -456,8 +520,8 @@ def run_graph(run, node_params, bag_path, domain_id=None, quiet=False):
                 rc = graph.poll(n)
                 why = graph.last_lines(n) or (
                     f'not ready after {READY_TIMEOUT:g} s' if rc is None else f'exit {rc}')
-                return (EXIT_USAGE if rc == EXIT_USAGE else EXIT_FAIL, f'{n} failed: {why}',
-                        info)
+                return (EXIT_USAGE if rc == EXIT_USAGE else EXIT_FAIL,
+                        f'{graph.labels[n]} failed: {why}', info)
         if stopping['sig'] is None:
             graph.start('plant_sim')
         while True:
@@ -500,7 +564,8 @@ def run_graph(run, node_params, bag_path, domain_id=None, quiet=False):
         removed = graph.remove_shm_of_run()
         if removed:
             info['shm_files_removed'] = removed
-        info['peak_rss_mib'] = {n: round(v / 1024.0, 1) for n, v in graph.peak_rss_kib.items()}
+        info['peak_rss_mib'] = {graph.labels[n]: round(v / 1024.0, 1)
+                                for n, v in graph.peak_rss_kib.items()}
         steps = steps_flown(graph.logs['plant_sim'])
         if steps is not None:
             info['steps'] = steps

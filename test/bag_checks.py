@@ -29,6 +29,9 @@ CLOCK = '/clock'
 PLANT_STEP_TOPICS = ('/odom', '/disturbance')
 ANSWER_TOPICS = ('/rotor_speeds',)
 CONTROLLER_STEP_TOPICS = ('/rotor_cmd', '/attitude_reference', '/controller_state')
+# what a controller of one's own (quad_bringup --controller-cmd, run_info.yaml names it) need
+# not publish: recorded with no message at all in such a run, they are not counted
+OPTIONAL_TOPICS = ('/attitude_reference', '/controller_state')
 # the plant's true state: one per step when odometry is noisy or delayed, else none
 TRUTH = '/ground_truth'
 
@@ -105,6 +108,8 @@ def check_bag(bag_dir, slack=0, controller_slack=None, counts=True):
         for topic in topics if counts else ():
             allowed = ctrl_slack if topic in CONTROLLER_STEP_TOPICS else slack
             behind = 0 if topic in PLANT_STEP_TOPICS or 'steps' in info else 1
+            if topic in OPTIONAL_TOPICS and not n_of.get(topic) and 'controller_cmd' in info:
+                continue
             if topic in n_of and not (steps - allowed - behind <= n_of[topic]
                                       <= steps + allowed):
                 problems.append(f'{topic}: {n_of[topic]} messages for {steps} steps'

@@ -1,6 +1,8 @@
 """
 quad_bringup: start plant_sim, bsmc_controller, trajectory_generator and bag_recorder as four
 processes, fly a scenario, stop them all, print the metrics read back from the bag.
+--controller-cmd COMMAND starts a controller of one's own in place of bsmc_controller (README
+"Your own controller"; the template is examples/pd_controller.py).
 
 This is the command line: it checks every input, turns the scenario into each node's
 parameters (build_run) and hands them to the process supervisor, quad_sim.graph.run_graph
@@ -21,9 +23,9 @@ from quad_bsmc.metrics_table import table
 from quad_bsmc.run_setup import node_params, run_of
 from quad_bsmc.apps.suite import main_from_bringup
 from quad_sim.bag import BagError
-from quad_sim.cli import about, EXIT_FAIL, EXIT_USAGE, json_text, UsageParser
-from quad_sim.config import ConfigError, load_param_file
-from quad_sim.graph import run_graph
+from quad_sim.cli import about, EXIT_FAIL, EXIT_USAGE, json_text, UsageError, UsageParser
+from quad_sim.config import ConfigError, load_param_file, VEHICLE_SPECS
+from quad_sim.graph import check_command, run_graph
 from quad_sim.scenarios import get_scenario
 
 
@@ -45,6 +47,10 @@ def parse_args(argv):
                     'a machine that cannot keep up)')
     ap.add_argument('--params-file', help='extra ROS parameter YAML for bsmc_controller '
                     '(e.g. quad_tune output)')
+    ap.add_argument('--controller-cmd', metavar='COMMAND',
+                    help='start COMMAND (shell words) in place of bsmc_controller, with the '
+                    'same ROS arguments appended (--ros-args --params-file FILE); see the '
+                    'README, "Your own controller"')
     ap.add_argument('--bag-dir', default='bags', help='folder in which the bag is created')
     ap.add_argument('--bag-name', help='bag directory name (default: scenario_law_time)')
     ap.add_argument('--domain-id', type=int, help='ROS_DOMAIN_ID (default: $ROS_DOMAIN_ID or 0)')
@@ -91,18 +97,44 @@ def build_run(args):
 
 
 
+OWN_LAW = 'controller_cmd'   # the law run_info.yaml and the bag name give a --controller-cmd run
+
+
+def own_controller(args, node_params):
+    """
+    Return (commands, shared parameters) of quad_sim.graph.run_graph for --controller-cmd:
+    the command in bsmc_controller's place, and what every node gets from the params file's
+    '/**' section (use_sim_time, the run's vehicle.* and plant.dt), or (None, None) without it.
+
+    :raises UsageError: a bad command, or an option that is bsmc_controller's
+    """
+    if args.controller_cmd is None:
+        return None, None
+    for opt, val in (('--law', args.law), ('--params-file', args.params_file),
+                     ('--suite', args.suite), ('--in-process', args.in_process or None)):
+        if val is not None:
+            raise UsageError(f'{opt}: not with --controller-cmd ({opt} is for bsmc_controller '
+                             'or the suite)')
+    ctrl = node_params['bsmc_controller']
+    shared = {s.name: ctrl[s.name] for s in VEHICLE_SPECS}
+    shared['plant.dt'] = ctrl['plant.dt']
+    return {'bsmc_controller': check_command(args.controller_cmd)}, shared
+
+
 def main(argv=None):
     """Run quad_bringup."""
     args = parse_args(sys.argv[1:] if argv is None else argv)
-    if args.suite or args.in_process:
+    if (args.suite or args.in_process) and args.controller_cmd is None:
         return main_from_bringup(args)
     try:
         scn, node_params = build_run(args)
-    except ConfigError as exc:
+        commands, shared = own_controller(args, node_params)
+    except (ConfigError, UsageError) as exc:
         print(f'quad_bringup: {exc}', file=sys.stderr)
         return EXIT_USAGE
+    law = OWN_LAW if commands else node_params['bsmc_controller']['law']
     stamp = datetime.datetime.now().strftime('%Y%m%d_%H%M%S')
-    name = args.bag_name or f'{scn.name}_{node_params["bsmc_controller"]["law"]}_{stamp}'
+    name = args.bag_name or f'{scn.name}_{law}_{stamp}'
     bag_path = os.path.abspath(os.path.join(args.bag_dir, name))
     if os.path.exists(bag_path):
         print(f'quad_bringup: {bag_path}: bag already exists', file=sys.stderr)
@@ -111,8 +143,12 @@ def main(argv=None):
         print('quad_bringup: --domain-id: must be in 0..232', file=sys.stderr)
         return EXIT_USAGE
     t0 = time.monotonic()
-    code, message, info = run_graph(run_of(scn, node_params), node_params, bag_path,
-                                    args.domain_id, args.quiet)
+    run = run_of(scn, node_params)
+    if commands:
+        run.update(law=OWN_LAW, controller_cmd=args.controller_cmd)
+    started = {n: p for n, p in node_params.items() if n not in (commands or {})}
+    code, message, info = run_graph(run, started, bag_path, args.domain_id, args.quiet,
+                                    commands, shared)
     wall = time.monotonic() - t0
     if message:
         print(f'quad_bringup: {message}', file=sys.stderr, flush=True)
@@ -125,7 +161,7 @@ def main(argv=None):
         print(f'quad_bringup: cannot analyse {about(bag_path, exc)}', file=sys.stderr)
         return code or EXIT_FAIL
     m['wall_time_s'] = wall
-    print(f'scenario {scn.name}, law {node_params["bsmc_controller"]["law"]}, mass '
+    print(f'scenario {scn.name}, law {law}, mass '
           f'{scn.mass:g} kg, wind {scn.wind_scale:g}: {m["duration_s"]:.3f} s simulated in '
           f'{wall:.1f} s wall')
     m['peak_rss_mib'] = info.get('peak_rss_mib', {})

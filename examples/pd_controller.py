@@ -2,7 +2,7 @@
 """
 pd_controller: the template of a controller of one's own, in plain rclpy and numpy.
 
-    quad_bringup --controller-cmd "python3 examples/pd_controller.py" --scenario circle
+    quad_bringup --controller-cmd ".venv/bin/python examples/pd_controller.py" --scenario circle
 
 starts it in place of bsmc_controller (README, "Your own controller"). What the loop expects:
 

@@ -2,7 +2,7 @@
 Command-line conventions shared by the package's executables (no rclpy).
 
 Exit codes: 0 success, 1 other failure, 2 bad usage or bad input (one line, no traceback);
-plant_sim also 3 a peer went silent (lockstep timeout) and 4 the vehicle diverged.
+plant_sim also 3 timed out waiting for a peer (lockstep timeout) and 4 the vehicle diverged.
 """
 
 import argparse

@@ -44,7 +44,7 @@ MODULES = {
     'trajectory_generator': 'quad_sim.nodes.trajectory',
     'bag_recorder': 'quad_sim.nodes.recorder',
 }
-EXIT_MEANING = {EXIT_USAGE: 'bad parameters', EXIT_SILENT: 'a peer went silent',
+EXIT_MEANING = {EXIT_USAGE: 'bad parameters', EXIT_SILENT: 'timed out waiting for a peer',
                 EXIT_DIVERGED: 'the vehicle diverged'}
 EXIT_SIGNAL_BASE = 128  # stopped by signal N: exit 128 + N (the shell's convention)
 # [s] wall time between checks of the processes while nothing happens; an exit, the

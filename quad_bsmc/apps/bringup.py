@@ -110,11 +110,13 @@ def own_controller(args, node_params):
     """
     if args.controller_cmd is None:
         return None, None
-    for opt, val in (('--law', args.law), ('--params-file', args.params_file),
-                     ('--suite', args.suite), ('--in-process', args.in_process or None)):
+    for opt, val, why in (
+            ('--law', args.law, "a parameter of bsmc_controller's"),
+            ('--params-file', args.params_file, "bsmc_controller's parameters"),
+            ('--suite', args.suite, 'the suites fly bsmc_controller'),
+            ('--in-process', args.in_process or None, 'in-process runs fly the package\'s laws')):
         if val is not None:
-            raise UsageError(f'{opt}: not with --controller-cmd ({opt} is for bsmc_controller '
-                             'or the suite)')
+            raise UsageError(f'{opt}: not with --controller-cmd ({why})')
     ctrl = node_params['bsmc_controller']
     shared = {s.name: ctrl[s.name] for s in VEHICLE_SPECS}
     shared['plant.dt'] = ctrl['plant.dt']

@@ -36,7 +36,8 @@ outside its range. Either changes the plant only (the inertia stays; the failsaf
 speed stays that of the take-off mass); nobody tells the controller. Every other parameter is
 read-only.
 
-Exit codes: 0 done, 2 bad parameters, 3 a peer went silent (lockstep timeout), 4 diverged.
+Exit codes: 0 done, 2 bad parameters, 3 timed out waiting for a peer (lockstep timeout, graph
+not matched), 4 diverged.
 """
 
 import math

@@ -458,9 +458,9 @@ def test_controller_silent_in_lockstep_plant_names_it(tmp_path):
         assert rc == 1, text
         line = [ln for ln in run.err if ln.startswith('quad_bringup: plant_sim exited')]
         assert len(line) == 1, text
-        assert re.fullmatch(r'quad_bringup: plant_sim exited with code 3 \(a peer went silent\): '
-                            r'no rotor_cmd for t = [0-9.]+ s within 1 s: silent node: '
-                            r'bsmc_controller; stopped every node', line[0]), line[0]
+        assert re.fullmatch(r'quad_bringup: plant_sim exited with code 3 \(timed out waiting '
+                            r'for a peer\): no rotor_cmd for t = [0-9.]+ s within 1 s: '
+                            r'silent node: bsmc_controller; stopped every node', line[0]), line[0]
         assert 'Traceback' not in text
         check_nothing_left(run)
         n = check_complete_bag(run.bag, frozen_controller=True)

@@ -5,6 +5,7 @@ it; its bag analyses from odom, reference and rotor_speeds alone.
 """
 
 import json
+import re
 import subprocess
 import sys
 from pathlib import Path
@@ -96,3 +97,54 @@ def test_controller_cmd_bad_input_exit_2_before_starting(tmp_path, extra, text):
     assert res.returncode == 2, res.stderr
     assert text in res.stderr and len(res.stderr.strip().splitlines()) == 1, res.stderr
     assert list(tmp_path.iterdir()) == []
+
+
+WALL_STAMPER = '''
+import sys, time
+import rclpy
+from nav_msgs.msg import Odometry
+from rclpy.executors import ExternalShutdownException
+from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
+from sensor_msgs.msg import JointState
+
+rclpy.init(args=sys.argv)
+node = rclpy.create_node('wall_stamper')
+qos = QoSProfile(history=HistoryPolicy.KEEP_ALL, reliability=ReliabilityPolicy.RELIABLE)
+pub = node.create_publisher(JointState, 'rotor_cmd', qos)
+
+
+def answer(msg):
+    cmd = JointState(name=[f'rotor_{i}' for i in range(1, 5)], velocity=[1000.0] * 4)
+    cmd.header.stamp.sec, cmd.header.stamp.nanosec = divmod(time.time_ns(), 1_000_000_000)
+    pub.publish(cmd)
+
+
+node.create_subscription(Odometry, 'odom', answer, qos)
+try:
+    rclpy.spin(node)
+except (KeyboardInterrupt, ExternalShutdownException):
+    pass
+finally:
+    node.destroy_node()
+    rclpy.try_shutdown()
+'''
+
+
+@pytest.mark.bag_contract(skip='the run ends at step 0: no command matched a state')
+def test_wall_clock_stamps_are_named_not_called_silence(tmp_path):
+    """A controller that answers every state but stamps rotor_cmd with the wall clock (the
+    issue's case) ends the lockstep run with the count of commands whose stamps matched no
+    state, the latest and the expected stamp, and the stamping rule; not 'silent node'."""
+    script = tmp_path / 'wall_stamper.py'
+    script.write_text(WALL_STAMPER)
+    res = _bringup(tmp_path / 'bags', '--controller-cmd', f'{sys.executable} {script}',
+                   '--scenario', 'setpoint', '--duration', '1', '--timeout', '1')
+    assert res.returncode == 1, res.stderr[-3000:]
+    line = [ln for ln in res.stderr.splitlines() if ln.startswith('quad_bringup: plant_sim')]
+    assert len(line) == 1, res.stderr[-3000:]
+    assert re.fullmatch(
+        r'quad_bringup: plant_sim exited with code 3 \(timed out waiting for a peer\): no '
+        r'rotor_cmd for t = 0\.000 s within 1 s: 1 rotor_cmd with stamps matching no state: '
+        r'latest \d{10}\.\d+ s, expected 0\.000 s; stamp with the odometry\'s header\.stamp '
+        r'\(from wall_stamper\); stopped every node', line[0]), line[0]
+    assert 'silent node' not in res.stderr

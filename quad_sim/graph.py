@@ -14,11 +14,16 @@ Exit codes: 0 done, 1 a node failed (named on stderr), 2 bad input or an unusabl
 is stopped and the bag is closed).
 
 The command line (quad_bringup) is quad_bsmc.apps.bringup; this module knows no control law:
-the controller is one node of the graph, named by its module.
+the controller is one node of the graph, named by its module, or a command of the user's
+(commands=, quad_bringup --controller-cmd) started in its place with the same ROS arguments
+and supervised, recorded and stopped like the others. Such a command prints no ready line: the
+plant is started without waiting for one, and its readiness judge (quad_sim.readiness) waits
+for what it matches itself (the command's rotor_cmd publisher and odom subscription).
 """
 
 import math
 import os
+import shlex
 import signal
 import subprocess
 import sys
@@ -39,7 +44,7 @@ MODULES = {
     'trajectory_generator': 'quad_sim.nodes.trajectory',
     'bag_recorder': 'quad_sim.nodes.recorder',
 }
-EXIT_MEANING = {EXIT_USAGE: 'bad parameters', EXIT_SILENT: 'a peer went silent',
+EXIT_MEANING = {EXIT_USAGE: 'bad parameters', EXIT_SILENT: 'timed out waiting for a peer',
                 EXIT_DIVERGED: 'the vehicle diverged'}
 EXIT_SIGNAL_BASE = 128  # stopped by signal N: exit 128 + N (the shell's convention)
 # [s] wall time between checks of the processes while nothing happens; an exit, the
@@ -218,9 +223,18 @@ def remove_orphan_shm(names):
     return removed
 
 
-def write_params(path, node_params, bag_path):
-    """Write one ROS parameter YAML holding every node's parameters (use_sim_time on)."""
+def write_params(path, node_params, bag_path, shared=None):
+    """
+    Write one ROS parameter YAML holding every node's parameters (use_sim_time on).
+
+    :param shared: flat parameters for every node (a '/**' section, first, so that a node's
+        own section wins), with use_sim_time on; None: no such section
+    """
     doc = {}
+    if shared is not None:
+        body = nest(shared)
+        body['use_sim_time'] = True
+        doc['/**'] = {'ros__parameters': body}
     for node, flat in node_params.items():
         body = nest(flat)
         body['use_sim_time'] = True
@@ -230,14 +244,28 @@ def write_params(path, node_params, bag_path):
         yaml.safe_dump(doc, f, sort_keys=False)
 
 
+def command_label(argv):
+    """Return how a user's command is named in the messages: 'controller command NAME'
+    (NAME: the last word of it that names a file, else its first word)."""
+    files = [a for a in argv if os.path.sep in a or os.path.isfile(a)]
+    return f'controller command {os.path.basename(files[-1] if files else argv[0])}'
+
+
 class Graph:
     """The four processes, started and stopped together."""
 
-    def __init__(self, params_path, env, quiet):
-        """Prepare (nothing starts yet)."""
+    def __init__(self, params_path, env, quiet, commands=None):
+        """
+        Prepare (nothing starts yet).
+
+        :param commands: node name -> the argv of a user's command started in its place
+        """
         self.params_path = params_path
         self.env = env
         self.quiet = quiet
+        self.commands = dict(commands or {})
+        self.labels = {n: command_label(self.commands[n]) if n in self.commands else n
+                       for n in NODES}
         self.procs = {}
         self.logs = {n: [] for n in NODES}
         self.peak_rss_kib = {}
@@ -249,8 +277,9 @@ class Graph:
 
     def start(self, name):
         """Start one node process."""
-        cmd = [sys.executable, '-m', MODULES[name], '--ros-args', '--params-file',
-               self.params_path]
+        cmd = (list(self.commands[name]) if name in self.commands
+               else [sys.executable, '-m', MODULES[name]])
+        cmd += ['--ros-args', '--params-file', self.params_path]
         p = subprocess.Popen(cmd, env=self.env, stdout=subprocess.PIPE,
                              stderr=subprocess.STDOUT, start_new_session=True, text=True,
                              bufsize=1)
@@ -267,7 +296,7 @@ class Graph:
                 self.recorder_stopping = line
             if not self.quiet:
                 with self._echo:  # one write per line: the nodes' lines never interleave
-                    sys.stderr.write(f'[{name}] {line}\n')
+                    sys.stderr.write(f'[{self.labels[name]}] {line}\n')
                     sys.stderr.flush()
             if self.recorder_stopping is not None:
                 self.changed.set()
@@ -290,7 +319,8 @@ class Graph:
         waiting (None) when abort() became true or plant_sim exited (the caller reports it).
         """
         t0 = time.monotonic()
-        waiting = dict(STARTED)
+        # a user's command prints no ready line: the plant's readiness judge waits for it
+        waiting = {n: v for n, v in STARTED.items() if n not in self.commands}
         while waiting:
             if abort() or self.poll('plant_sim') is not None:
                 return None
@@ -304,7 +334,8 @@ class Graph:
                 what = ('no bag' if name == 'bag_recorder' else 'not ready')
                 why = self.last_lines(name) or (
                     f'{what} after {timeout:g} s' if rc is None else f'exit {rc}')
-                return EXIT_USAGE if rc == EXIT_USAGE else EXIT_FAIL, f'{name} failed: {why}'
+                return (EXIT_USAGE if rc == EXIT_USAGE else EXIT_FAIL,
+                        f'{self.labels[name]} failed: {why}')
             self.changed.wait(STARTED_POLL)
             self.changed.clear()
         return None
@@ -359,6 +390,13 @@ class Graph:
 
     def describe_exit(self, name, rc):
         """Return what happened to a node, for the one line quad_bringup prints."""
+        label = self.labels[name]
+        if name in self.commands:
+            tail = self.last_lines(name, 1)
+            if rc is not None and rc < 0:
+                return f'{label} was killed by {signal_name(-rc)}'
+            return (f'{label} exited (code {rc}) before the end of the run (it must run until '
+                    'SIGINT)' + (f': {tail}' if tail else ''))
         if rc is None:  # bag_recorder printed 'bag_recorder: stopping on SIGTERM: ...'
             how = self.recorder_stopping[len(RECORDER_STOPPING):].split(':', 1)[0].strip()
             return ' '.join(w for w in (name, 'stopped', how, 'before the end of the run') if w)
@@ -429,7 +467,28 @@ def node_env(domain_id=None):
     return env
 
 
-def run_graph(run, node_params, bag_path, domain_id=None, quiet=False, flying=None):
+def check_command(text, option='--controller-cmd'):
+    """
+    Return the argv of a user's command line (shell words, shlex), checked before anything
+    starts: not empty, its program found (on PATH, or a file that can be executed).
+
+    :raises UsageError: one line naming the option and the problem
+    """
+    import shutil
+    try:
+        argv = shlex.split(text)
+    except ValueError as exc:
+        raise UsageError(f'{option}: {exc}: {text!r}') from None
+    if not argv:
+        raise UsageError(f'{option}: empty command')
+    if shutil.which(argv[0]) is None:
+        raise UsageError(f'{option}: {argv[0]!r}: no such program (not on PATH, or not an '
+                         'executable file)')
+    return argv
+
+
+def run_graph(run, node_params, bag_path, domain_id=None, quiet=False, commands=None,
+              shared=None, flying=None):
     """
     Run the graph; return (exit code, message, run info).
 
@@ -441,6 +500,8 @@ def run_graph(run, node_params, bag_path, domain_id=None, quiet=False, flying=No
     :param node_params: node name -> its flat parameters
     :param domain_id: ROS_DOMAIN_ID of the nodes (None: the environment's)
     :param quiet: do not echo the nodes' output
+    :param commands: node name -> argv of a user's command to start in its place (check_command)
+    :param shared: parameters for every node (write_params), e.g. those a user's command needs
     :param flying: a callable run in a thread of its own once step 0 has begun, to do work
         the caller needs after the run while the supervisor only waits (quad_bringup loads
         its metric kernels there, which cost it 1 s after the run)
@@ -452,12 +513,12 @@ def run_graph(run, node_params, bag_path, domain_id=None, quiet=False, flying=No
         check_bag_folder(parent, run['duration'])
         node_params = dict(node_params, plant_sim=dict(
             {'match_timeout': READY_TIMEOUT}, **node_params['plant_sim']))
-        write_params(params_path, node_params, bag_path)
+        write_params(params_path, node_params, bag_path, shared)
     except (UsageError, ConfigError) as exc:
         return EXIT_USAGE, str(exc), info
     except OSError as exc:
         return EXIT_USAGE, f'{params_path}: cannot write: {exc.strerror or exc}', info
-    graph = Graph(params_path, node_env(domain_id), quiet)
+    graph = Graph(params_path, node_env(domain_id), quiet, commands)
     stopping = {'sig': None}
 
     def on_signal(signum, frame):
@@ -472,7 +533,10 @@ def run_graph(run, node_params, bag_path, domain_id=None, quiet=False, flying=No
         # its kernels on a busy machine is late, not silent)
         for n in START_ORDER:
             if stopping['sig'] is None:
-                graph.start(n)
+                try:
+                    graph.start(n)
+                except OSError as exc:   # a user's command that cannot be run
+                    return EXIT_USAGE, f'{graph.labels[n]}: cannot start: {exc}', info
         failed = graph.wait_started(lambda: stopping['sig'] is not None)
         if failed is not None:
             return failed + (info,)
@@ -519,7 +583,8 @@ def run_graph(run, node_params, bag_path, domain_id=None, quiet=False, flying=No
         removed = graph.remove_shm_of_run()
         if removed:
             info['shm_files_removed'] = removed
-        info['peak_rss_mib'] = {n: round(v / 1024.0, 1) for n, v in graph.peak_rss_kib.items()}
+        info['peak_rss_mib'] = {graph.labels[n]: round(v / 1024.0, 1)
+                                for n, v in graph.peak_rss_kib.items()}
         steps = steps_flown(graph.logs['plant_sim'])
         if steps is not None:
             info['steps'] = steps

@@ -237,3 +237,13 @@ def load_run(bag, progress=None, decode_progress=None):
 def bag_metrics(bag):
     """Return the metrics dict of a bag (quad_bsmc.metrics.from_log of load_run(bag))."""
     return metrics.from_log(load_run(bag))
+
+
+def failsafe_of(info):
+    """
+    Return {'failsafe_events': [{'t' [s], 'phase'}], 'stale_commands': int} of a run's
+    run_info.yaml dict (quad_sim.graph.failsafe_of), each None where it is not recorded (a
+    bag without run_info.yaml, a plant killed before its last line).
+    """
+    return {'failsafe_events': info.get('failsafe_events'),
+            'stale_commands': info.get('stale_commands')}

@@ -55,6 +55,28 @@ def diverged_text(m):
     return 'DIVERGED' + (f' at t = {at:.3f} s' if isinstance(at, (int, float)) else '')
 
 
+def failsafe_text(m):
+    """
+    Return one line on the real-time failsafe of a run (its metrics dict's 'failsafe_events'
+    and 'stale_commands', quad_bsmc.analysis.failsafe_of): 'failsafe never' or every change
+    of phase, and the answers the plant did not apply.
+    """
+    evs, stale = m.get('failsafe_events'), m.get('stale_commands')
+    stale_text = f'stale commands {"not recorded" if stale is None else stale}'
+    if evs is None:
+        return f'failsafe not recorded (no run_info.yaml); {stale_text}'
+    if not evs:
+        return f'failsafe never; {stale_text}'
+    took = sum(1 for i, e in enumerate(evs) if e['phase'] != 'nominal'
+               and (i == 0 or evs[i - 1]['phase'] == 'nominal'))
+    what = {'hold': 'hover hold', 'descent': 'descent', 'nominal': 'commands back'}
+    seq = ', '.join(f'{what.get(e["phase"], e["phase"])} at t = {e["t"]:.3f} s' for e in evs)
+    end = ('' if evs[-1]['phase'] == 'nominal'
+           else f'; still in {evs[-1]["phase"]} when the run ended')
+    return (f'FAILSAFE took over {took} time{"s" if took != 1 else ""}: {seq}{end}; '
+            f'{stale_text}')
+
+
 class Field(NamedTuple):
     """
     One shown metric.

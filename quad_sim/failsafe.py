@@ -10,14 +10,55 @@ puts sqrt(thrust) x the hover speed on every rotor (thrust x m g of lift). Befor
 command the plant holds hover thrust (no transition is reported) and descends after `grace`.
 An answer to a state more than `stale` [s] of simulation time old is not applied (a controller
 resumed after a stall answers its backlog) and is counted.
+
+plant_sim logs every reported change with event_line(); quad_sim.graph reads the run's changes
+back from its log with parse_event() (run_info.yaml `failsafe_events`).
 """
 
 import math
+import re
 
 import numpy as np
 
 NOMINAL, HOLD, DESCENT = 0, 1, 2
 PHASE_NAMES = {NOMINAL: 'nominal', HOLD: 'hold', DESCENT: 'descent'}
+_EVENT = re.compile(r'failsafe (at|over at) t = (-?[0-9.]+) s: (?:no rotor_cmd for .*?, '
+                    r'(holding|descending)|rotor_cmd again)')
+_STALE = re.compile(r'stale commands ([0-9]+)')
+
+
+def event_line(t, change, stale, grace, thrust):
+    """
+    Return the log line of a reported change of phase (plant_sim logs it).
+
+    :param t: simulation time [s] of the step it applies to
+    :param change: (from phase, to phase)
+    :param stale, grace: the rule's ages [s]; thrust: the descent lift [x m g]
+    """
+    before, now = change
+    if now == HOLD:
+        return f'failsafe at t = {t:.3f} s: no rotor_cmd for {stale:g} s, holding hover thrust'
+    if now == DESCENT:
+        return (f'failsafe at t = {t:.3f} s: no rotor_cmd for {grace:g} s, descending at '
+                f'{thrust:g} m g')
+    return f'failsafe over at t = {t:.3f} s: rotor_cmd again (after {PHASE_NAMES[before]})'
+
+
+def parse_event(line):
+    """Return (t [s], phase name) of a line with an event_line() in it, else None."""
+    m = _EVENT.search(line)
+    if m is None:
+        return None
+    if m.group(1) == 'over at':
+        return float(m.group(2)), PHASE_NAMES[NOMINAL]
+    return float(m.group(2)), PHASE_NAMES[HOLD if m.group(3) == 'holding' else DESCENT]
+
+
+def parse_stale(line):
+    """Return the count of a line with 'stale commands N' in it (plant_sim's last line), or
+    None."""
+    m = _STALE.search(line)
+    return int(m.group(1)) if m else None
 
 
 class Failsafe:

@@ -28,6 +28,7 @@ import time
 
 import yaml
 
+from quad_sim import failsafe
 from quad_sim.cli import (EXIT_DIVERGED, EXIT_FAIL, EXIT_OK, EXIT_SILENT, EXIT_USAGE,
                           GRAPH_NODES, ready_line, signal_name, UsageError)
 from quad_sim.config import config_path, ConfigError, load_yaml, nest, ParamSpec, validate
@@ -504,6 +505,7 @@ def run_graph(run, node_params, bag_path, domain_id=None, quiet=False):
         steps = steps_flown(graph.logs['plant_sim'])
         if steps is not None:
             info['steps'] = steps
+        info.update(failsafe_of(graph.logs['plant_sim']))
         for s, h in old.items():
             signal.signal(s, h)
         if os.path.isdir(bag_path):
@@ -529,6 +531,26 @@ def steps_flown(plant_lines):
         if sep and rest.split(' ', 1)[0].isdigit():
             return int(rest.split(' ', 1)[0])
     return None
+
+
+def failsafe_of(plant_lines):
+    """
+    Return what plant_sim's log says of its failsafe (quad_sim.failsafe): 'failsafe_events',
+    [{'t': [s] simulated, 'phase': 'hold', 'descent' or 'nominal' (commands back)}], and
+    'stale_commands' (int: answers not applied) when the plant said it (its last line; not
+    when it was killed).
+    """
+    out = {'failsafe_events': []}
+    for line in plant_lines:
+        ev = failsafe.parse_event(line)
+        if ev is not None:
+            out['failsafe_events'].append({'t': ev[0], 'phase': ev[1]})
+    for line in reversed(plant_lines):
+        n = failsafe.parse_stale(line)
+        if n is not None:
+            out['stale_commands'] = n
+            break
+    return out
 
 
 def recover_note(bag_path):

@@ -11,7 +11,9 @@ Any rosbag2 MCAP bag with the package's topics is read, also one from `ros2 bag 
 (without the run_params.yaml quad_bringup writes beside the bag, the vehicle parameters are
 the config defaults, and a line says so). A bag whose writer was killed is read up to its
 last complete chunk, with one line saying how much was lost. A run that diverged is marked
-as such and its error integrals are not printed as if they meant something.
+as such and its error integrals are not printed as if they meant something. The real-time
+failsafe's changes of phase and the stale commands (run_info.yaml) are in the table, the JSON
+(`failsafe_events`, `stale_commands`; null without run_info.yaml) and shaded in the figures.
 """
 
 import argparse
@@ -109,7 +111,7 @@ def analyse(bag, progress=True, notes=None):
     :param notes: list to which one-line notes (recovery, defaults used) are appended
     :raises UsageError: no such bag, unreadable, or without the topics of a run
     """
-    from quad_bsmc.analysis import load_run, RUN_INFO
+    from quad_bsmc.analysis import failsafe_of, load_run, RUN_INFO
     from quad_bsmc.metrics import from_log
     from quad_sim.bag import BagError
     from quad_sim.config import ConfigError
@@ -154,6 +156,7 @@ def analyse(bag, progress=True, notes=None):
             m[key] = run.info[key]
     m['parameter_changes'] = [{'t': t, 'node': node, 'name': name, 'value': value}
                               for t, node, name, value in run.param_events]
+    m.update(failsafe_of(run.info))
     return run, m
 
 
@@ -178,7 +181,11 @@ def table(m):
         lines.append(f'{diverged_text(m)}: the vehicle left the flight envelope; error '
                      'integrals, chattering and saturation are not meaningful and not shown')
     return ('\n'.join(lines) + '\n' + metrics_table.table([('', m)])
-            + '\n'.join(_change_lines(m)))
+            + '\n'.join(_change_lines(m) + [_failsafe_line(m)]))
+
+
+def _failsafe_line(m):
+    return f'{"real-time failsafe":<20} {metrics_table.failsafe_text(m)}'
 
 
 def _change_lines(m):
@@ -202,7 +209,7 @@ def comparison(ma, mb):
                      'the error integrals are over different spans')
     lines.append(metrics_table.table([('A', ma), ('B', mb)]).rstrip('\n'))
     for tag, m in (('A', ma), ('B', mb)):
-        for line in _change_lines(m):
+        for line in _change_lines(m) + [_failsafe_line(m)]:
             lines.append(f'{tag} {line}')
     return '\n'.join(lines)
 
@@ -240,6 +247,11 @@ def write_report(path, metrics_list, labels, figures, notes):
                       f'`{c["value"]}`')
     if not any_change:
         md.append('none recorded')
+    md.append('')
+    md.append('## Real-time failsafe')
+    md.append('')
+    for lab, m in zip(labels, metrics_list):
+        md.append(f'- {lab}: {metrics_table.failsafe_text(m)}')
     md.append('')
     if kind == 'md':
         base = os.path.dirname(os.path.abspath(path))

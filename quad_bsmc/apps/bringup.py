@@ -1,6 +1,7 @@
 """
 quad_bringup: start plant_sim, bsmc_controller, trajectory_generator and bag_recorder as four
-processes, fly a scenario, stop them all, print the metrics read back from the bag.
+processes, fly a scenario, stop them all, print the metrics read back from the bag; the last
+line says whether the real-time failsafe took over (and the stale commands), also in --json.
 
 This is the command line: it checks every input, turns the scenario into each node's
 parameters (build_run) and hands them to the process supervisor, quad_sim.graph.run_graph
@@ -15,9 +16,9 @@ import os
 import sys
 import time
 
-from quad_bsmc.analysis import bag_metrics
+from quad_bsmc.analysis import bag_metrics, failsafe_of
 from quad_bsmc.laws import LAWS
-from quad_bsmc.metrics_table import table
+from quad_bsmc.metrics_table import failsafe_text, table
 from quad_bsmc.run_setup import node_params, run_of
 from quad_bsmc.apps.suite import main_from_bringup
 from quad_sim.bag import BagError
@@ -129,12 +130,16 @@ def main(argv=None):
           f'{scn.mass:g} kg, wind {scn.wind_scale:g}: {m["duration_s"]:.3f} s simulated in '
           f'{wall:.1f} s wall')
     m['peak_rss_mib'] = info.get('peak_rss_mib', {})
+    m.update(failsafe_of(info))
     if args.json:
-        print(json_text(m))
+        print(json_text(m), flush=True)
+        if m['failsafe_events'] or m['stale_commands']:
+            print(f'quad_bringup: {failsafe_text(m)}', file=sys.stderr)
     else:
         print('peak memory [MiB]: ' + ', '.join(f'{n} {v:g}' for n, v in
                                                 m['peak_rss_mib'].items()))
         print(table([('', m)]), end='')
+        print(failsafe_text(m))   # the last line: a run flown on the failsafe says so
     return code
 
 

@@ -314,19 +314,10 @@ class PlantNode(Node):
 
     def log_failsafe(self, change):
         """Log a failsafe transition (quad_sim.failsafe) of the current step."""
-        before, now = change
-        t = f'{self.k * self.dt:.3f}'
-        if now == failsafe.HOLD:
-            self.get_logger().warning(
-                f'failsafe at t = {t} s: no rotor_cmd for {self.vals["failsafe_stale"]:g} s, '
-                'holding hover thrust')
-        elif now == failsafe.DESCENT:
-            self.get_logger().error(
-                f'failsafe at t = {t} s: no rotor_cmd for {self.vals["failsafe_grace"]:g} s, '
-                f'descending at {self.vals["failsafe_thrust"]:g} m g')
-        else:
-            self.get_logger().info(f'failsafe over at t = {t} s: rotor_cmd again (after '
-                                   f'{failsafe.PHASE_NAMES[before]})')
+        line = failsafe.event_line(self.k * self.dt, change, self.vals['failsafe_stale'],
+                                   self.vals['failsafe_grace'], self.vals['failsafe_thrust'])
+        log = self.get_logger()
+        {failsafe.HOLD: log.warning, failsafe.DESCENT: log.error}.get(change[1], log.info)(line)
 
     def warm_up(self):
         """
@@ -404,7 +395,8 @@ def _run(node, executor, stop):
             f'{node.refused.count}, stale commands {node.stale}{node.lateness()}')
     except Stopped:
         node.flush()
-        node.get_logger().info(f'stopped at t = {node.k * node.dt:.3f} s{node.lateness()}')
+        node.get_logger().info(f'stopped at t = {node.k * node.dt:.3f} s; stale commands '
+                               f'{node.stale}{node.lateness()}')
 
 
 def _diverged(node, exc):

@@ -721,6 +721,23 @@ def test_realtime_failsafe_is_in_the_bag(tmp_path):
         if hold_steps:
             assert ('at', f'{data.t[k_h]:.3f}') in logged, (data.t[k_h], logged)
         assert f'descending at {RUN_DEFAULTS["failsafe_thrust"]:g} m g' in text
+        # every logged change is in run_info.yaml, in quad_analyze --json and said in
+        # quad_bringup's last line, with the stale commands the plant counted
+        from quad_bsmc.apps.analyze import analyse
+        with open(os.path.join(run.bag, 'run_info.yaml'), encoding='utf-8') as f:
+            info = yaml.safe_load(f)
+        evs = info['failsafe_events']
+        assert {'t': round(float(t_d), 3), 'phase': 'descent'} in evs, evs
+        assert {'t': round(float(t_over), 3), 'phase': 'nominal'} in evs, evs
+        assert len(evs) == len([ln for ln in run.err if re.search(
+            r'\[plant_sim\]: failsafe (at|over at) t = ', ln)]), (evs, text)
+        stale = [int(m.group(1)) for ln in run.err
+                 for m in [re.search(r'\[plant_sim\]: stopped at .* stale commands (\d+)', ln)]
+                 if m]
+        assert stale and info['stale_commands'] == stale[-1], text
+        assert run.out[-1].startswith('FAILSAFE took over') and 'descent at t = ' in run.out[-1]
+        assert run.out[-1].endswith(f'stale commands {stale[-1]}'), run.out[-1]
+        assert analyse(run.bag, progress=False)[1]['failsafe_events'] == evs
         # the bag contract: the plant's topics hold every step but the one the SIGINT came
         # in; the controller answers at most every state, and a stall costs it those it
         # dropped from its queue (at most the silence and the time it took to catch up:

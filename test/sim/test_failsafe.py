@@ -129,3 +129,30 @@ def test_zero_stale_and_grace():
     fs.command(W, 0, 0, 1.0)
     assert fs.decide(0.0, 1.0)[0] is W
     assert fs.decide(0.0, 1.0 + 1e-9)[1] == (NOMINAL, DESCENT)
+
+
+def test_logged_changes_are_read_back_for_run_info():
+    """Every change the plant logs (failsafe.event_line, behind rclpy's prefix) is read back
+    by quad_sim.graph.failsafe_of with its time and phase, and the stale count from the
+    plant's last line ('done: ...' or 'stopped at ...'); other lines are ignored."""
+    from quad_sim import failsafe as fs
+    from quad_sim.graph import failsafe_of
+    changes = [(3.452, (NOMINAL, HOLD)), (3.902, (HOLD, DESCENT)), (4.1, (DESCENT, NOMINAL)),
+               (13.276, (NOMINAL, HOLD)), (13.3, (HOLD, NOMINAL))]
+    lines = ['[INFO] [1.0] [plant_sim]: step 0 now: the graph is matched (0.2 s of waiting)']
+    lines += [f'[WARN] [1.5] [plant_sim]: {fs.event_line(t, c, STALE, GRACE, THRUST)}'
+              for t, c in changes]
+    assert 'holding hover thrust' in lines[1] and f'descending at {THRUST:g} m g' in lines[2]
+    assert 'failsafe over at t = 4.100 s: rotor_cmd again (after descent)' in lines[3]
+    lines.append('[INFO] [2.0] [plant_sim]: done: 30000 steps (30.000 s simulated) in 30.1 s '
+                 'wall, real-time factor 1.00; refused commands 0, stale commands 803, max '
+                 'lateness 0.0400 s')
+    got = failsafe_of(lines)
+    assert got == {'stale_commands': 803, 'failsafe_events': [
+        {'t': 3.452, 'phase': 'hold'}, {'t': 3.902, 'phase': 'descent'},
+        {'t': 4.1, 'phase': 'nominal'}, {'t': 13.276, 'phase': 'hold'},
+        {'t': 13.3, 'phase': 'nominal'}]}
+    assert failsafe_of(lines[:1] + ['[INFO] [2.0] [plant_sim]: stopped at t = 1.250 s; stale '
+                                    'commands 7, max lateness 0.0100 s']) == \
+        {'stale_commands': 7, 'failsafe_events': []}
+    assert failsafe_of(lines[:3]) == {'failsafe_events': got['failsafe_events'][:2]}

@@ -5,16 +5,29 @@ report and the suite's README and summary use it too. JSON is quad_sim.cli.json_
 a non-finite value, e.g. the chattering index of a run shorter than its window, is null).
 
 A field reads one value of a metrics dict (quad_bsmc.metrics) and shows it. With one or two
-runs the table has a row per field and a column per run (two runs: also B - A and the
-relative change); with more runs, a row per run and a column per field.
+runs the table has a row per field with its SI unit and a column per run (two runs A, B: also
+B - A, headed with their labels, and the relative change, given only where A is not near
+zero: see near_zero()); with more runs, a row per run and a column per field.
 """
 
 import math
+import re
 from typing import Callable, NamedTuple
 
 from quad_bsmc.metrics import BOUND_T0, CHATTER_T0, METRICS
 
 STEP_KEYS = ('rise_time', 'settling_time', 'overshoot')
+# [its unit] the largest |A| that is near zero, where a relative change says nothing: an error
+# of 1 mm or 1 mrad held for 1 s in IAE and ITAE, its square in ISE, 0.1 % of a fraction,
+# 1e-3 of a rate [1/s] or a speed [rad/s]; a time [s] is near zero within one step dt (its
+# resolution), see near_zero()
+NEAR_ZERO = {'m s': 1e-3, 'rad s': 1e-3, 'm s^2': 1e-3, 'rad s^2': 1e-3, 'm^2 s': 1e-6,
+             'rad^2 s': 1e-6, '-': 1e-3, '1/s': 1e-3, 'rad/s': 1e-3}
+NEAR_ZERO_NOTE = ('A~0: |A| is near zero, no relative change (below 1e-3 of its unit: 1 mm or '
+                  '1 mrad for 1 s in IAE/ITAE, 0.1 % of a fraction; 1e-6 for ISE; one step dt '
+                  'for a time)')
+_UNIT_OF_PARTS = re.compile(r'\s*([^,(\[]+?)\s*\(([^)]*)\)')   # 'm s (x, y, z), rad s (...)'
+_PARTS_IN_UNIT = re.compile(r'[\s,]*([^\[]+?)\s*\[([^\]]*)\]')  # 'rise_time, settling_time [s]'
 
 
 def fmt(v, nd=4):
@@ -36,6 +49,35 @@ def fmt(v, nd=4):
 def pct(v):
     """Format a fraction as a percentage ('-' for None)."""
     return '-' if v is None else f'{100.0 * v:.2f} %'
+
+
+def unit_of(key):
+    """
+    Return the SI unit of a dotted metrics key, read from its quad_bsmc.metrics.METRICS entry
+    ('m s' for iae.x, 'rad s' for iae.phi, 'm s + rad s' for iae.total, the plain sum; 's' for
+    step.z.rise_time); '' for a key that is no metric.
+    """
+    head, _, rest = key.partition('.')
+    metric = next((x for x in METRICS if x.key == head), None)
+    if metric is None:
+        return ''
+    units = {}
+    for unit, names in _UNIT_OF_PARTS.findall(metric.unit):
+        units.update((n.strip(), unit) for n in names.split(','))
+    for names, unit in _PARTS_IN_UNIT.findall(metric.unit):
+        units.update((n.strip(), unit) for n in names.split(',') if n.strip())
+    if not units or not rest:
+        return metric.unit
+    part = rest.rsplit('.', 1)[-1]
+    return units.get(part) or ' + '.join(dict.fromkeys(units.values()))
+
+
+def near_zero(key, value, dt):
+    """Return True if |value| of a metric is near zero (NEAR_ZERO of its unit, the larger
+    one of a sum's; dt [s] for a time, or 1e-3 s when dt is not known)."""
+    floors = [(dt if isinstance(dt, (int, float)) and dt > 0 else 1e-3) if u == 's'
+              else NEAR_ZERO.get(u, 1e-3) for u in unit_of(key).split(' + ')]
+    return abs(value) < max(floors)
 
 
 def _get(m, key):
@@ -166,8 +208,9 @@ def difference(ma, mb, fields=None):
     return out
 
 
-def grid(headers, rows, markdown=False):
-    """Return rows of cells as a Markdown table, or as aligned text (first column left)."""
+def grid(headers, rows, markdown=False, left=1):
+    """Return rows of cells as a Markdown table, or as aligned text (the first left columns
+    left-aligned, the others right-aligned)."""
     rows = [[str(c) for c in r] for r in rows]
     if markdown:
         out = ['| ' + ' | '.join(headers) + ' |', '|' + '---|' * len(headers)]
@@ -176,7 +219,7 @@ def grid(headers, rows, markdown=False):
     width = [max(len(str(h)), *(len(r[i]) for r in rows)) for i, h in enumerate(headers)]
     lines = []
     for r in [list(headers)] + rows:
-        lines.append('  '.join(c.ljust(width[i]) if i == 0 else c.rjust(width[i])
+        lines.append('  '.join(c.ljust(width[i]) if i < left else c.rjust(width[i])
                                for i, c in enumerate(r)).rstrip())
     return '\n'.join(lines) + '\n'
 
@@ -200,12 +243,16 @@ def table(runs, fields=None, markdown=False, by_run=None):
     two = len(runs) == 2
     rows = []
     for f in fields:
-        row = [f.header] + [_text(f, m) for m in ms]
+        row = [f.header, unit_of(f.key).replace(' + ', '+').replace(' ', '·') or '-']
+        row += [_text(f, m) for m in ms]
         if two:
             row += _change(f, *ms)
         rows.append(row)
-    headers = ['metric'] + labels + (['B - A', 'change'] if two else [])
-    return grid(headers, rows, markdown) + _notes(ms, markdown, fields)
+    headers = ['metric', 'unit'] + labels + ([f'{labels[1]} - {labels[0]}', 'change']
+                                             if two else [])
+    near = two and any(r[-1] == 'A~0' for r in rows)
+    return (grid(headers, rows, markdown, left=2)
+            + _notes(ms, markdown, fields, [NEAR_ZERO_NOTE] if near else []))
 
 
 def _text(f, m):
@@ -218,8 +265,12 @@ def _change(f, ma, mb):
     if hidden or not (_is_number(va) and _is_number(vb)) or f.key == 'diverged':
         return ['-', '']
     d = vb - va
-    rel = (f'{100.0 * d / abs(va):+.1f} %' if va and math.isfinite(va) and math.isfinite(d)
-           else '')
+    if not (math.isfinite(va) and math.isfinite(d)):
+        rel = ''
+    elif near_zero(f.key, va, ma.get('dt')):
+        rel = 'A~0' if d else ''
+    else:
+        rel = f'{100.0 * d / abs(va):+.1f} %'
     return [f.show(d), rel]
 
 
@@ -242,9 +293,9 @@ def _step_reasons(ms, fields):
     return [text[k] for k in ('none', 'rise_time', 'settling_time') if k in kinds]
 
 
-def _notes(ms, markdown, fields=()):
+def _notes(ms, markdown, fields=(), more=()):
     """Return the footnotes: the step of the chattering index, the reason of every value
-    of fields shown as nan or '-'."""
+    of fields shown as nan or '-', and the lines more."""
     dts = sorted({m['dt'] for m in ms if _is_number(m.get('dt'))})
     out = []
     if dts:
@@ -253,5 +304,5 @@ def _notes(ms, markdown, fields=()):
     if any(_is_number(m.get('chattering_index')) and not math.isfinite(m['chattering_index'])
            for m in ms):
         out.append(f'nan: fewer than 4 steps in the chattering window t >= {CHATTER_T0:g} s')
-    out += _step_reasons(ms, fields)
+    out += _step_reasons(ms, fields) + list(more)
     return ('\n' if markdown and out else '') + ''.join(f'{line}\n' for line in out)

@@ -350,6 +350,75 @@ def test_plots_report_and_parameter_changes(run_bag, tmp_path):
     assert '| iae.total |' in text
 
 
+def test_failsafe_events_in_table_json_plots_and_report(run_bag, tmp_path):
+    """quad_bringup writes failsafe_events [] and stale_commands 0 for a lockstep run; a run
+    whose run_info.yaml holds failsafe events is shown with each change in quad_analyze's
+    table and report, its --json has them as written, and the figures shade the hover hold
+    and the descent over their spans; without run_info.yaml they are null, 'not recorded'."""
+    info = yaml.safe_load((run_bag / 'run_info.yaml').read_text())
+    assert info['failsafe_events'] == [] and info['stale_commands'] == 0
+    bag = tmp_path / 'failsafe'
+    shutil.copytree(run_bag, bag)
+    evs = [{'t': 0.2, 'phase': 'hold'}, {'t': 0.65, 'phase': 'descent'},
+           {'t': 0.8, 'phase': 'nominal'}]
+    info.update(failsafe_events=evs, stale_commands=803)
+    (bag / 'run_info.yaml').write_text(yaml.safe_dump(info))
+    rc, out, err = _cli(bag)
+    assert rc == 0, err
+    assert ('FAILSAFE took over 1 time: hover hold at t = 0.200 s, descent at t = 0.650 s, '
+            'commands back at t = 0.800 s; stale commands 803') in out.splitlines()[-1]
+    m = json.loads(_cli(bag, '--json')[1])
+    assert m['failsafe_events'] == evs and m['stale_commands'] == 803
+    assert json.loads(_cli(run_bag, '--json')[1])['failsafe_events'] == []
+    run = analysis.load_run(str(bag))
+    assert plots.failsafe_spans(run) == [(0.2, 0.65, 'hold'), (0.65, 0.8, 'descent')]
+    fig = plots.figure_rotor_speeds([('', run)])
+    spans = [p.get_x() for p in fig.axes[0].patches]   # axvspan: a rectangle from t0
+    widths = sorted(round(p.get_width(), 9) for p in fig.axes[0].patches)
+    assert sorted(spans) == [0.2, 0.65] and widths == [0.15, 0.45]
+    rc, _, err = _cli(run_bag, bag, '--report', tmp_path / 'r.md')
+    assert rc == 0, err
+    text = (tmp_path / 'r.md').read_text()
+    assert '## Real-time failsafe' in text and 'stale commands 803' in text
+    for f in ('run_info.yaml',):
+        os.remove(bag / f)
+    m = json.loads(_cli(bag, '--json')[1])
+    assert m['failsafe_events'] is None and m['stale_commands'] is None
+    assert 'failsafe not recorded' in _cli(bag)[1]
+
+
+def test_comparison_figures_show_both_runs(run_bag, tmp_path):
+    """Two runs: the inputs and the rotor speeds get a column each (same y scale per row,
+    titled with the label), so the run drawn second hides nothing of the first; the other
+    figures overlay them half transparent; every legend is outside the axes."""
+    run = analysis.load_run(str(run_bag))
+    runs = [('bsmc', run), ('smc', run)]
+    for make in (plots.figure_inputs, plots.figure_rotor_speeds):
+        fig = make(runs)
+        assert len(fig.axes) == 8
+        rows = [fig.axes[i:i + 2] for i in range(0, 8, 2)]
+        assert [ax.get_title() for ax in rows[0]] == ['bsmc', 'smc']
+        for left, right in rows:
+            assert {ln.get_color() for ln in left.lines if ln.get_label()[0] != '_'} == \
+                {plots.COLORS[0]}
+            assert {ln.get_color() for ln in right.lines if ln.get_label()[0] != '_'} == \
+                {plots.COLORS[1]}
+            assert left.get_ylim() == right.get_ylim()
+        assert all(ax.get_legend() is None for ax in fig.axes) and len(fig.legends) == 1
+        fig.canvas.draw()
+        box = fig.legends[0].get_window_extent()
+        assert all(box.x0 >= ax.get_window_extent().x1 for ax in fig.axes)
+    fig = plots.figure_position(runs)
+    assert len(fig.axes) == 3
+    assert {ln.get_alpha() for ln in fig.axes[0].lines} == {plots.OVERLAY_ALPHA,
+                                                           0.7 * plots.OVERLAY_ALPHA}
+    fig.canvas.draw()
+    box = fig.legends[0].get_window_extent()
+    assert all(box.x0 >= ax.get_window_extent().x1 for ax in fig.axes)
+    single = plots.figure_position([('', run)])
+    assert {ln.get_alpha() for ln in single.axes[0].lines} == {1.0, 0.7}
+
+
 # --------------------------------------------------------------------------- CLI
 @pytest.mark.parametrize('argv, text', [
     (['/no/such/bag'], 'no such bag'),

@@ -316,8 +316,13 @@ class PlantNode(Node):
         """Log a failsafe transition (quad_sim.failsafe) of the current step."""
         line = failsafe.event_line(self.k * self.dt, change, self.vals['failsafe_stale'],
                                    self.vals['failsafe_grace'], self.vals['failsafe_thrust'])
-        log = self.get_logger()
-        {failsafe.HOLD: log.warning, failsafe.DESCENT: log.error}.get(change[1], log.info)(line)
+        # one call site per severity: rclpy refuses a site whose severity changes
+        if change[1] == failsafe.HOLD:
+            self.get_logger().warning(line)
+        elif change[1] == failsafe.DESCENT:
+            self.get_logger().error(line)
+        else:
+            self.get_logger().info(line)
 
     def warm_up(self):
         """

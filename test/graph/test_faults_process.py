@@ -731,12 +731,12 @@ def test_realtime_failsafe_is_in_the_bag(tmp_path):
         assert {'t': round(float(t_over), 3), 'phase': 'nominal'} in evs, evs
         assert len(evs) == len([ln for ln in run.err if re.search(
             r'\[plant_sim\]: failsafe (at|over at) t = ', ln)]), (evs, text)
-        stale = [int(m.group(1)) for ln in run.err
+        n_stale = [int(m.group(1)) for ln in run.err
                  for m in [re.search(r'\[plant_sim\]: stopped at .* stale commands (\d+)', ln)]
                  if m]
-        assert stale and info['stale_commands'] == stale[-1], text
+        assert n_stale and info['stale_commands'] == n_stale[-1], text
         assert run.out[-1].startswith('FAILSAFE took over') and 'descent at t = ' in run.out[-1]
-        assert run.out[-1].endswith(f'stale commands {stale[-1]}'), run.out[-1]
+        assert run.out[-1].endswith(f'stale commands {n_stale[-1]}'), run.out[-1]
         assert analyse(run.bag, progress=False)[1]['failsafe_events'] == evs
         # the bag contract: the plant's topics hold every step but the one the SIGINT came
         # in; the controller answers at most every state, and a stall costs it those it

@@ -178,5 +178,6 @@ def node_params(scn, overrides=None, source='', law=None, lockstep=True, realtim
         traj['trajectory.' + k] = v
     ctrl_run = dict(ctrl)
     ctrl_run['plant.dt'] = plant['plant.dt']
+    ctrl_run['lockstep'] = lockstep
     return {'plant_sim': plant_run, 'bsmc_controller': ctrl_run,
             'trajectory_generator': traj}

@@ -21,6 +21,19 @@ from quad_sim.cli import ready_line
 # Lockstep data: reliable and keep-all, so no message the recorder needs is overwritten.
 DATA_QOS = QoSProfile(history=HistoryPolicy.KEEP_ALL, reliability=ReliabilityPolicy.RELIABLE,
                       durability=DurabilityPolicy.VOLATILE)
+
+
+def recent_qos(depth):
+    """
+    Return reliable, volatile QoS that keeps the newest depth messages: a real-time reader of
+    a DATA_QOS writer that takes every message while it keeps up, and after a stall only the
+    ones still worth an answer (the writer stays keep-all: the recorder gets every one).
+    """
+    return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=int(depth),
+                      reliability=ReliabilityPolicy.RELIABLE,
+                      durability=DurabilityPolicy.VOLATILE)
+
+
 # Reference chunks and the path: late joiners (controller, recorder) still get them.
 LATCHED_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=100,
                          reliability=ReliabilityPolicy.RELIABLE,

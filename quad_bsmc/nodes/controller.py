@@ -3,7 +3,14 @@ bsmc_controller: BSMC, SMC or BSC (parameter law) as a ROS 2 node.
 
 Subscribes odom (nav_msgs/Odometry) and reference (trajectory_msgs/MultiDOFJointTrajectory);
 answers each odometry message with rotor_cmd (sensor_msgs/JointState, velocity [rad/s])
-stamped with the state's time, using the reference point of that same time. Also publishes
+stamped with the state's time, using the reference point of that same time. In real time
+(lockstep false, as the plant's) the plant does not apply an answer to a state more than
+failsafe_stale older than its present, so the controller keeps no older backlog: odom is
+taken keeping the newest failsafe_stale / plant.dt + 1 states (ros_common.recent_qos; while
+it keeps up it gets every one), and a state waiting for its reference is skipped (counted)
+once a state more than failsafe_stale newer waits too. After a stall it answers the present
+within that many states, instead of answering a backlog it could not catch up with (every
+answer stale, the plant on its failsafe for the rest of the run). Also publishes
 attitude_reference (geometry_msgs/Vector3Stamped: desired roll, pitch, yaw [rad]) and
 controller_state (std_msgs/Float64MultiArray, fields named in layout.dim[0].label).
 
@@ -46,7 +53,7 @@ from quad_sim.messages import reference_rows
 from quad_sim.model import hover_speed
 from quad_sim.readiness import Announcer
 from quad_sim.ros_common import (CdrTemplate, current_values, DATA_QOS, declare_specs,
-                                 deserialize_checked, flush_publishers, LATCHED_QOS,
+                                 deserialize_checked, flush_publishers, LATCHED_QOS, recent_qos,
                                  rotor_joint_template, rotor_joint_values, run_node, SimTime,
                                  spin_until_stopped, Throttle)
 from quad_sim.trajectories import N_REF_CTRL, R_P, R_PSI
@@ -112,6 +119,12 @@ class ControllerNode(Node):
         declare_specs(self, NODE_SPECS, node_defaults(), read_only=READ_ONLY)
         params = validate(NODE_SPECS, current_values(self, NODE_SPECS), 'parameters')
         self.dt = params.pop('plant.dt')
+        realtime = not params.pop('lockstep')
+        stale = params.pop('failsafe_stale')
+        # real time: [ns] the age behind the newest state at which a state is skipped, and
+        # the states the odom queue keeps (None: lockstep, every state answered)
+        self.stale_ns = int(round(stale * 1e9)) if realtime else None
+        odom_qos = recent_qos(math.floor(stale / self.dt) + 1) if realtime else DATA_QOS
         _warm_up(params, self.dt)
         self.ctrl = Controller(params, self.dt)
         self._pending = None
@@ -123,6 +136,7 @@ class ControllerNode(Node):
         self.pending_odom = collections.deque(maxlen=PENDING_MAX)
         self.refused_odom = Throttle()
         self.dropped_odom = Throttle()   # states pushed out of a full pending queue
+        self.skipped_odom = 0   # real time: waiting states skipped, failsafe_stale behind
         self.refused_ref = Throttle()
         # (first, last) point times [ns] of refused references: their steps fly on a hold
         self._refused_spans = collections.deque(maxlen=REFUSED_SPANS_MAX)
@@ -135,7 +149,7 @@ class ControllerNode(Node):
         self.pub_cmd = self.create_publisher(JointState, 'rotor_cmd', DATA_QOS)
         self.pub_att = self.create_publisher(Vector3Stamped, 'attitude_reference', DATA_QOS)
         self.pub_state = self.create_publisher(Float64MultiArray, 'controller_state', DATA_QOS)
-        self.create_subscription(Odometry, 'odom', self._on_odom, DATA_QOS, raw=True)
+        self.create_subscription(Odometry, 'odom', self._on_odom, odom_qos, raw=True)
         self.create_subscription(MultiDOFJointTrajectory, 'reference', self._on_reference,
                                  LATCHED_QOS, raw=True)
         self._fast_refs = None   # fast_reference_rows agrees with reference_rows (None: unseen)
@@ -234,8 +248,14 @@ class ControllerNode(Node):
         return t in self.refs or any(a <= t <= b for a, b in self._refused_spans)
 
     def _answer_pending(self):
-        while self.pending_odom and self._answerable(self.pending_odom[0][0]):
-            t, meas = self.pending_odom.popleft()
+        """Answer the waiting states that can be answered now, in order (real time: skipping
+        those more than failsafe_stale older than the newest waiting)."""
+        pending = self.pending_odom
+        while pending and self._answerable(pending[0][0]):
+            t, meas = pending.popleft()
+            if self.stale_ns is not None and pending and pending[-1][0] - t > self.stale_ns:
+                self.skipped_odom += 1
+                continue
             self._step(t, meas)
 
     def _on_odom(self, data):
@@ -353,7 +373,9 @@ def _finish(node, code):
         f'stopped after {node.steps} steps; refused odom {node.refused_odom.count}, '
         f'refused reference {node.refused_ref.count}, steps on a held reference '
         f'{node.held_ref.count}, held commands {node.fallbacks}, states dropped '
-        f'unanswered {node.dropped_odom.count}')
+        f'unanswered {node.dropped_odom.count}'
+        + ('' if node.stale_ns is None else
+           f', states skipped (failsafe_stale behind a newer one) {node.skipped_odom}'))
     return code
 
 

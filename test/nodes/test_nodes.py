@@ -160,3 +160,71 @@ def test_law_switch_takes_effect_at_next_step(graph):
     meas = np.empty(12)
     odom_to_state(o, meas)
     np.testing.assert_array_equal(got[0].velocity, core.update(0.0, meas, refs[0]).rotor_speeds)
+
+
+@pytest.fixture(params=[True, False], ids=['lockstep', 'realtime'])
+def mode_graph(request):
+    """The controller (lockstep or real time, failsafe_stale 0.05 s) and a tester node."""
+    ctx = rclpy.Context()
+    rclpy.init(context=ctx)
+    ctrl = ControllerNode(context=ctx, parameter_overrides=[
+        Parameter('lockstep', value=request.param), Parameter('failsafe_stale', value=0.05)])
+    tester = rclpy.create_node('tester', context=ctx)
+    ex = SingleThreadedExecutor(context=ctx)
+    ex.add_node(ctrl)
+    ex.add_node(tester)
+    got = []
+    tester.create_subscription(JointState, 'rotor_cmd', got.append, DATA_QOS)
+    pubs = {
+        'odom': tester.create_publisher(Odometry, 'odom', DATA_QOS),
+        'ref': tester.create_publisher(MultiDOFJointTrajectory, 'reference', LATCHED_QOS),
+    }
+    yield request.param, ctrl, ex, pubs, got
+    ex.shutdown()
+    ctrl.destroy_node()
+    tester.destroy_node()
+    rclpy.shutdown(context=ctx)
+
+
+def _publish_states(pubs, ks):
+    o = np.empty(N_ODOM)
+    for k in ks:
+        state_to_odom(_state(k), qm.MODEL_FULL, o)
+        pubs['odom'].publish(odom_msg(o, k * DT_NS))
+
+
+def _settle(ex, got):
+    """Spin until no answer came for 0.5 s (bounded: 20 s)."""
+    import time
+    end, last, quiet = time.monotonic() + 20.0, -1, time.monotonic()
+    while time.monotonic() < end and time.monotonic() - quiet < 0.5:
+        ex.spin_once(timeout_sec=0.05)
+        if len(got) != last:
+            last, quiet = len(got), time.monotonic()
+
+
+def test_realtime_controller_answers_no_backlog_older_than_failsafe_stale(mode_graph):
+    """Given 200 states published while the controller does not run (a stall), a lockstep
+    controller answers all of them in order; a real-time one (the plant would not apply an
+    answer more than failsafe_stale = 50 steps behind its present) only the newest 51, its
+    odometry queue's depth. Given 150 states over 150 ms that wait for their reference, the
+    lockstep one answers all; the real-time one only those at most 50 ms older than the
+    newest (99..149 ms) and counts the other 99 as skipped."""
+    lockstep, ctrl, ex, pubs, got = mode_graph
+    _wait_matched(ex, pubs)
+    pubs['ref'].publish(_reference(0, 300))
+    assert _spin_until(ex, lambda: len(ctrl.refs) == 300)
+    _publish_states(pubs, range(200))
+    _settle(ex, got)
+    stamps = [stamp_ns(m.header.stamp) // DT_NS for m in got]
+    assert stamps == (list(range(200)) if lockstep else list(range(149, 200)))
+    got.clear()
+    for k0 in (300, 350, 400):   # states of 300..449 ms, before their reference
+        _publish_states(pubs, range(k0, k0 + 50))
+        assert _spin_until(ex, lambda: len(ctrl.pending_odom) == k0 - 250)
+    assert got == []
+    pubs['ref'].publish(_reference(300, 200))
+    _settle(ex, got)
+    stamps = [stamp_ns(m.header.stamp) // DT_NS for m in got]
+    assert stamps == (list(range(300, 450)) if lockstep else list(range(399, 450)))
+    assert ctrl.skipped_odom == (0 if lockstep else 99)

@@ -406,6 +406,7 @@ def _run(node, executor, stop):
 
 def _diverged(node, exc):
     node.flush()
+    node.get_logger().info(f'stale commands {node.stale}{node.lateness()}')  # for run_info
     return EXIT_DIVERGED
 
 

@@ -493,6 +493,8 @@ def test_divergence_through_the_graph_is_reported_and_marked(tmp_path):
         with open(os.path.join(run.bag, 'run_info.yaml'), encoding='utf-8') as f:
             info = yaml.safe_load(f)
         assert info['diverged'] is True and info['diverged_at'] == pytest.approx(t_div)
+        # a diverged plant still says its stale commands (lockstep: none) for run_info.yaml
+        assert info['stale_commands'] == 0 and info['failsafe_events'] == []
         res = subprocess.run([sys.executable, '-m', 'quad_bsmc.apps.analyze', run.bag,
                               '--json'], capture_output=True, text=True, timeout=300,
                              env=run.env)

@@ -5,6 +5,7 @@ Benchmark of the lockstep simulation, printed in one run:
     python -m quad_bsmc.apps.bench --duration 20 --repeat 3
     python -m quad_bsmc.apps.bench --part step       # only (2) against its floor
     python -m quad_bsmc.apps.bench --part startstop  # only (4)
+    python -m quad_bsmc.apps.bench --part retune     # only (5)
 
 Figures: (1) the core closed loop (plant + BSMC at 1 kHz, quad_bsmc.closed_loop.run_loop) on
 the 50 s circle, in steps/s and us/step, numba compilation excluded (warmed up first); (2)
@@ -18,7 +19,9 @@ run, `quad_bringup --scenario circle --duration 1`: command to exit, command to 
 last step to the bag closed, to every process gone and to exit (wall, read from the lines the
 command prints as they come and from plant_sim's log stamps), each as a share of the whole and
 against the floor of one node process (python started, rclpy imported and initialised, a node
-created and destroyed) measured in the same run.
+created and destroyed) measured in the same run; (5) retuning in real time
+(quad_bsmc.apps.bench_retune): the stale commands and failsafe changes of a 30 s real-time
+circle without and with ten `quad_param set` calls during the flight.
 
 The graph runs with ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST unless the caller set it, on its
 own ROS_DOMAIN_ID (--domain-id, default 100 + pid % 100), with the bag in a temporary
@@ -40,6 +43,7 @@ import numpy as np
 
 from quad_bsmc import closed_loop
 from quad_bsmc.apps.bench_pingpong import round_trip
+from quad_bsmc.apps.bench_retune import print_retune, retune_run
 from quad_bsmc import control_core as cc
 from quad_bsmc.controllers import default_params
 from quad_bsmc.run_setup import arrays
@@ -219,15 +223,18 @@ def main(argv=None):
                     help='runs of each part; the best is printed (default 1)')
     ap.add_argument('--domain-id', type=int, default=100 + os.getpid() % 100,
                     help='ROS_DOMAIN_ID of the graph run (default 100 + pid %% 100)')
-    ap.add_argument('--part', choices=('all', 'step', 'startstop'), default='all',
+    ap.add_argument('--part', choices=('all', 'step', 'startstop', 'retune'), default='all',
                     help='all figures (default), only the graph step against the ping-pong '
-                    'floor, or only the start and stop of a short run')
+                    'floor, only the start and stop of a short run, or only the real-time '
+                    'flight with and without quad_param calls')
     args = ap.parse_args(sys.argv[1:] if argv is None else argv)
     if not 0 <= args.domain_id <= 232 or args.duration <= 0 or args.repeat < 1:
         ap.error('need 0 <= --domain-id <= 232, --duration > 0 and --repeat >= 1')
     dt = defaults(PLANT_SPECS, ('vehicle.yaml',), ('plant_sim',))['plant.dt']
     if args.part == 'startstop':
         return startstop_part(args.domain_id)
+    if args.part == 'retune':
+        return retune_part(args.domain_id)
     if args.part == 'all':
         core_rate, core_cpu, core_steps = bench_core(args.repeat)
         print(f'core closed loop (plant + BSMC, {1 / dt:g} Hz, {SCENARIO} '
@@ -258,7 +265,7 @@ def main(argv=None):
         return 0
     print(f'ratio core / graph: {core_rate / graph_rate:,.0f}x (a step through the graph '
           f'takes {core_rate / graph_rate:,.0f} times the in-process step)')
-    return startstop_part(args.domain_id)
+    return startstop_part(args.domain_id) or retune_part(args.domain_id)
 
 
 def startstop_part(domain_id):
@@ -272,6 +279,19 @@ def startstop_part(domain_id):
         print(f'start and stop: failed: {exc}', file=sys.stderr)
         return 1
     print_startstop(ev, floor)
+    return 0
+
+
+def retune_part(domain_id, duration=30.0, calls=10):
+    """Fly the real-time circle without and with quad_param calls; print both; return the
+    exit code."""
+    for n in (0, calls):
+        try:
+            res = retune_run(duration, n, domain_id)
+        except (RuntimeError, subprocess.SubprocessError) as exc:
+            print(f'retune: failed: {exc}', file=sys.stderr)
+            return 1
+        print_retune(res, duration, n)
     return 0
 
 

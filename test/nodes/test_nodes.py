@@ -23,12 +23,12 @@ from quad_sim.trajectories import N_REF, TRAJ_CIRCLE, traj_eval
 DT_NS = 1_000_000
 
 
-@pytest.fixture()
-def graph():
-    """A private context with the controller node and a tester node on one executor."""
+def _controller_graph(overrides=()):
+    """Yield (controller, executor, publishers, rotor_cmd messages): the controller node
+    (parameter overrides) and a tester node on one executor, in a private context."""
     ctx = rclpy.Context()
     rclpy.init(context=ctx)
-    ctrl = ControllerNode(context=ctx)
+    ctrl = ControllerNode(context=ctx, parameter_overrides=list(overrides))
     tester = rclpy.create_node('tester', context=ctx)
     ex = SingleThreadedExecutor(context=ctx)
     ex.add_node(ctrl)
@@ -44,6 +44,12 @@ def graph():
     ctrl.destroy_node()
     tester.destroy_node()
     rclpy.shutdown(context=ctx)
+
+
+@pytest.fixture()
+def graph():
+    """A private context with the controller node and a tester node on one executor."""
+    yield from _controller_graph()
 
 
 def _spin_until(ex, cond, timeout=10.0):
@@ -165,25 +171,9 @@ def test_law_switch_takes_effect_at_next_step(graph):
 @pytest.fixture(params=[True, False], ids=['lockstep', 'realtime'])
 def mode_graph(request):
     """The controller (lockstep or real time, failsafe_stale 0.05 s) and a tester node."""
-    ctx = rclpy.Context()
-    rclpy.init(context=ctx)
-    ctrl = ControllerNode(context=ctx, parameter_overrides=[
-        Parameter('lockstep', value=request.param), Parameter('failsafe_stale', value=0.05)])
-    tester = rclpy.create_node('tester', context=ctx)
-    ex = SingleThreadedExecutor(context=ctx)
-    ex.add_node(ctrl)
-    ex.add_node(tester)
-    got = []
-    tester.create_subscription(JointState, 'rotor_cmd', got.append, DATA_QOS)
-    pubs = {
-        'odom': tester.create_publisher(Odometry, 'odom', DATA_QOS),
-        'ref': tester.create_publisher(MultiDOFJointTrajectory, 'reference', LATCHED_QOS),
-    }
-    yield request.param, ctrl, ex, pubs, got
-    ex.shutdown()
-    ctrl.destroy_node()
-    tester.destroy_node()
-    rclpy.shutdown(context=ctx)
+    for g in _controller_graph([Parameter('lockstep', value=request.param),
+                                Parameter('failsafe_stale', value=0.05)]):
+        yield (request.param,) + g
 
 
 def _publish_states(pubs, ks):

@@ -337,19 +337,15 @@ class PlantNode(Node):
 
     def log_failsafe(self, change):
         """Log a failsafe transition (quad_sim.failsafe) of the current step."""
-        before, now = change
-        t = f'{self.k * self.dt:.3f}'
-        if now == failsafe.HOLD:
-            self.get_logger().warning(
-                f'failsafe at t = {t} s: no rotor_cmd for {self.vals["failsafe_stale"]:g} s, '
-                'holding hover thrust')
-        elif now == failsafe.DESCENT:
-            self.get_logger().error(
-                f'failsafe at t = {t} s: no rotor_cmd for {self.vals["failsafe_grace"]:g} s, '
-                f'descending at {self.vals["failsafe_thrust"]:g} m g')
+        line = failsafe.event_line(self.k * self.dt, change, self.vals['failsafe_stale'],
+                                   self.vals['failsafe_grace'], self.vals['failsafe_thrust'])
+        # one call site per severity: rclpy refuses a site whose severity changes
+        if change[1] == failsafe.HOLD:
+            self.get_logger().warning(line)
+        elif change[1] == failsafe.DESCENT:
+            self.get_logger().error(line)
         else:
-            self.get_logger().info(f'failsafe over at t = {t} s: rotor_cmd again (after '
-                                   f'{failsafe.PHASE_NAMES[before]})')
+            self.get_logger().info(line)
 
     def warm_up(self):
         """
@@ -434,11 +430,13 @@ def _run(node, executor, stop):
             node.get_logger().warning(node.unmatched_text())
     except Stopped:
         node.flush()
-        node.get_logger().info(f'stopped at t = {node.k * node.dt:.3f} s{node.lateness()}')
+        node.get_logger().info(f'stopped at t = {node.k * node.dt:.3f} s; stale commands '
+                               f'{node.stale}{node.lateness()}')
 
 
 def _diverged(node, exc):
     node.flush()
+    node.get_logger().info(f'stale commands {node.stale}{node.lateness()}')  # for run_info
     return EXIT_DIVERGED
 
 

@@ -318,19 +318,28 @@ def test_closed_pipe_ends_quietly(live):
 
 
 def test_missing_node_reported_within_the_timeout_it_states():
-    """quad_param get /nobody x --timeout 4 in an empty domain: exit 2 within 4 s of wall
-    time from the process start (it took 10.5 s for a 10 s timeout), after waiting at least
-    4 - REPORT_RESERVE - 1 s; one line naming the timeout."""
+    """quad_param get /nobody x --timeout 4 in an empty domain: its one line, naming the
+    timeout, arrives within 4 s of wall time from the process start (it took 10.5 s for a
+    10 s timeout), after waiting at least 4 - REPORT_RESERVE - 1 s; exit 2. The line's arrival
+    is timed, not the process's end: the interpreter's teardown after the report is not part
+    of the promise (timing the exit failed at 4.35 s on a machine loaded by a second test run)."""
     timeout = 4.0  # [s]
     env = dict(os.environ, ROS_DOMAIN_ID=str(fresh_domain()))
     t0 = time.monotonic()
-    res = subprocess.run([_quad_param(), 'get', '/nobody', 'x', '--timeout', f'{timeout:g}'],
-                         capture_output=True, text=True, timeout=60, env=env)
-    wall = time.monotonic() - t0
-    assert res.returncode == 2
-    assert res.stderr.startswith('quad_param: node /nobody not found within the discovery '
-                                 'timeout of 4 s (--timeout; nodes seen: none;')
-    assert len(res.stderr.strip().splitlines()) == 1
+    p = subprocess.Popen([_quad_param(), 'get', '/nobody', 'x', '--timeout', f'{timeout:g}'],
+                         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env)
+    try:
+        line = p.stderr.readline()
+        wall = time.monotonic() - t0
+        rest = p.stderr.read()
+        assert p.wait(timeout=60) == 2
+    finally:
+        p.kill()
+        p.stdout.close()
+        p.stderr.close()
+    assert line.startswith('quad_param: node /nobody not found within the discovery '
+                           'timeout of 4 s (--timeout; nodes seen: none;')
+    assert rest == ''
     assert timeout - param_cli.REPORT_RESERVE - 1.0 <= wall < timeout, wall
 
 

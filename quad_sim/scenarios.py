@@ -20,6 +20,8 @@ SCENARIO_KEYS = ('trajectory', 'duration', 'mass', 'mass_changes', 'law', 'wind'
                  'odom_noise', 'odom_delay', 'description')
 ITEM_KEYS = ('scenario', 'params', 'law', 'mass', 'wind')   # keys of a suite item
 NOISE_KEYS = ('pos_std', 'att_std', 'vel_std', 'rate_std', 'seed')
+MASS_RANGE = (0.05, 100.0)    # [kg] the masses a scenario, a suite item or a sweep may fly
+WIND_RANGE = (0.0, 10.0)      # [-] the wind scales a scenario, a suite item or a sweep may fly
 CONTROLLER_FILE = 'controller.yaml'
 CONTROLLER_NODE = 'bsmc_controller'   # docs/INTERFACES.md
 
@@ -86,7 +88,9 @@ class Scenario:
         return wind_array(self.wind_model, self.wind_scale)
 
 
-def _num(path, key, val, lo=-math.inf, hi=math.inf):
+def check_number(path, key, val, lo=-math.inf, hi=math.inf):
+    """Return val as a float, or raise ConfigError 'PATH: KEY: ...' if it is not a finite
+    number inside [lo, hi]."""
     try:
         finite = math.isfinite(val)
     except (TypeError, OverflowError):   # not a number, or an integer beyond float
@@ -156,7 +160,7 @@ def _build(path, name, body, trajs, wind_model, laws):
     noise = body.get('odom_noise', {})
     if not isinstance(noise, dict) or set(noise) - set(NOISE_KEYS):
         raise ConfigError(f'{path}: {key}.odom_noise: expected keys {", ".join(NOISE_KEYS)}')
-    noise = {k: _num(path, f'{key}.odom_noise.{k}', noise.get(k, 0.0), 0.0)
+    noise = {k: check_number(path, f'{key}.odom_noise.{k}', noise.get(k, 0.0), 0.0)
              for k in NOISE_KEYS}
     noise['seed'] = int(noise['seed'])
     changes = body.get('mass_changes', [])
@@ -172,14 +176,17 @@ def _build(path, name, body, trajs, wind_model, laws):
     return Scenario(
         name=name, trajectory=tname, kind=t['kind'],
         shape={k: float(v) for k, v in t.items() if k != 'kind'},
-        duration=_num(path, f'{key}.duration', body.get('duration', 0.0), 1e-3, 1e6),
-        mass=_num(path, f'{key}.mass', body.get('mass', 1.5), 0.05, 100.0),
+        duration=check_number(path, f'{key}.duration', body.get('duration', 0.0), 1e-3,
+                              1e6),
+        mass=check_number(path, f'{key}.mass', body.get('mass', 1.5), *MASS_RANGE),
         law=law,
-        wind_scale=_num(path, f'{key}.wind.scale', wind.get('scale', 0.0), 0.0, 10.0),
+        wind_scale=check_number(path, f'{key}.wind.scale', wind.get('scale', 0.0),
+                                *WIND_RANGE),
         wind_model=wind_model,
-        tau_m=_num(path, f'{key}.tau_m', body.get('tau_m', 0.0), 0.0, 1.0),
+        tau_m=check_number(path, f'{key}.tau_m', body.get('tau_m', 0.0), 0.0, 1.0),
         odom_noise=noise,
-        odom_delay=_num(path, f'{key}.odom_delay', body.get('odom_delay', 0.0), 0.0, 1.0),
+        odom_delay=check_number(path, f'{key}.odom_delay', body.get('odom_delay', 0.0), 0.0,
+                                1.0),
         description=str(body.get('description', '')),
         mass_changes=changes,
     )
@@ -280,9 +287,9 @@ def _variants(path, key, ent, laws):
     for law in out_laws:
         if law is not None and law not in laws:
             raise ConfigError(f'{path}: {key}.law: {law!r} is not one of {", ".join(laws)}')
-    masses = [None if m is None else _num(path, f'{key}.mass', m, 0.05, 100.0)
+    masses = [None if m is None else check_number(path, f'{key}.mass', m, *MASS_RANGE)
               for m in listed('mass')]
-    winds = [None if w is None else _num(path, f'{key}.wind', w, 0.0, 10.0)
+    winds = [None if w is None else check_number(path, f'{key}.wind', w, *WIND_RANGE)
              for w in listed('wind')]
     return [(law, m, w) for law in out_laws for m in masses for w in winds]
 

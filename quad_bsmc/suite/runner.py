@@ -14,7 +14,7 @@ import time
 from dataclasses import dataclass, field
 
 from quad_bsmc import metrics
-from quad_bsmc.suite import beyond
+from quad_bsmc.mass_estimate import estimate
 from quad_bsmc.record import Record
 from quad_sim.cli import EXIT_DIVERGED, EXIT_OK
 from quad_sim.config import ConfigError, defaults, PLANT_SPECS, validate, VEHICLE_SPECS
@@ -152,7 +152,7 @@ def run_items(items, mode='in-process', duration=None, bag_root=None, domain_id=
         wall = time.monotonic() - t0
         m = metrics.extended(rec)
         res = RunResult(it.label, it.group, scn, it.params, mode, m, wall, rec, notes,
-                        estimate=beyond.estimate(rec, scn))
+                        estimate=estimate(rec, scn))
         if mode == 'graph':
             ref = metrics.extended(run_in_process(it, duration=duration))
             res.agreement = metrics.max_rel_diff(m, ref)

@@ -179,20 +179,20 @@ def test_suite_items_may_replace_law_and_mass():
 
 
 def test_beyond_measures_the_estimate_and_the_recovery_of_a_change():
-    """suite.beyond.estimate on a payload_pickup shortened to 22 s with absmc (not told): the
+    """mass_estimate.estimate on a payload_pickup shortened to 22 s with absmc (not told): the
     true mass steps at 20 s; the times it reports are the last times over the tolerances,
     recomputed here from the record."""
-    from quad_bsmc.suite import beyond
+    from quad_bsmc import mass_estimate as me
     scn = get_scenario('payload_pickup').with_(duration=22.0, law='absmc')
     log = closed_loop.run(scn, VEH, PLANT, dict(PARAMS, ctrl_mass=False))
-    e = beyond.estimate(log, scn)
-    mt = beyond.true_mass(log.t, scn)
+    e = me.estimate(log, scn)
+    mt = me.true_mass(log.t, scn)
     assert mt[log.t < 20.0].max() == 1.5 and mt[log.t >= 20.0].min() == 10.0
-    off = np.abs(log.out[:, cc.O_MHAT] / mt - 1.0) > beyond.EST_TOL
+    off = np.abs(log.out[:, cc.O_MHAT] / mt - 1.0) > me.EST_TOL
     assert e['t_est'] == pytest.approx(log.t[off & (log.t >= 20.0)][-1] - 20.0)
     assert 0.0 < e['t_est'] < 1.5 and e['t_change'] == 20.0
     err = np.linalg.norm(log.ref[:, :3] - log.truth[:, :3], axis=1)
     assert e['max_err_after'] == err[log.t >= 20.0].max()
     assert e['iae_xyz'] == pytest.approx(np.abs(log.ref[:, :3] - log.truth[:, :3]).sum() * DT)
-    assert beyond._last_time_over(np.arange(5.0), np.array([1, 0, 1, 0, 0], bool), 1.0) == 1.0
-    assert math.isnan(beyond._last_time_over(np.arange(3.0), np.array([0, 0, 1], bool), 0.0))
+    assert me.last_time_over(np.arange(5.0), np.array([1, 0, 1, 0, 0], bool), 1.0) == 1.0
+    assert math.isnan(me.last_time_over(np.arange(3.0), np.array([0, 0, 1], bool), 0.0))

@@ -33,6 +33,7 @@ setup(
             'quad_topic = quad_sim.apps.topic:main',
             'quad_bag_play = quad_sim.apps.bag_play:main',
             'quad_analyze = quad_bsmc.apps.analyze:main',
+            'quad_sweep = quad_bsmc.apps.sweep:main',
         ],
     },
 )

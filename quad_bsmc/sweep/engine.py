@@ -101,7 +101,7 @@ class DaskEngine:
     def as_completed(self, futures):
         """Yield the futures as they complete."""
         from distributed import as_completed
-        return as_completed(futures)
+        return as_completed(futures, loop=self.client.loop)
 
     def close(self, cancel=False):
         """Disconnect (cancel: the chunks not done are cancelled first)."""

@@ -1,0 +1,178 @@
+"""quad_sweep on a real Dask cluster on localhost: a `dask scheduler` and two `dask worker`
+processes of this install (bound to 127.0.0.1, no dashboard). The distributed rows equal the
+local ones bit for bit; a worker killed with SIGKILL in the middle loses nothing and repeats
+nothing; a worker of another install is refused with one line; an unreachable scheduler is one
+line and exit 2."""
+
+import json
+import os
+import shutil
+import signal
+import subprocess
+import sys
+import time
+
+import pytest
+
+from quad_bsmc.apps import sweep as app
+from quad_bsmc.sweep import fly, grid, store
+
+DASK = os.path.join(os.path.dirname(sys.executable), 'dask')
+TIMEOUT = 60.0   # [s] for a scheduler or worker to come up (at least 5 s for any discovery)
+GRID = ['--scenario', 'circle,noise_bsmc', '--law', 'bsmc,absmc', '--mass', '1.5,12',
+        '--duration', '1', '--quiet', '--no-figures']
+
+pytestmark = pytest.mark.skipif(not os.path.exists(DASK), reason='dask is not installed')
+
+
+def _wait(cond, what, timeout=TIMEOUT):
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        if cond():
+            return
+        time.sleep(0.05)
+    raise AssertionError(f'{what} within {timeout:g} s')
+
+
+class Cluster:
+    """A scheduler and its workers, processes of this test (stopped by pid)."""
+
+    def __init__(self, tmp):
+        self.tmp, self.procs, self.logs = tmp, [], []
+        sf = os.path.join(tmp, 'scheduler.json')
+        self.scheduler = self._start('scheduler', [DASK, 'scheduler', '--host', '127.0.0.1',
+                                                   '--port', '0', '--no-dashboard',
+                                                   '--scheduler-file', sf])
+        _wait(lambda: os.path.exists(sf) and os.path.getsize(sf) > 0, 'the scheduler file')
+        _wait(lambda: 'address' in self._json(sf), 'the scheduler address')
+        self.address = self._json(sf)['address']
+
+    @staticmethod
+    def _json(path):
+        try:
+            with open(path, encoding='utf-8') as f:
+                return json.load(f)
+        except ValueError:
+            return {}
+
+    def _start(self, name, argv, env=None):
+        log = open(os.path.join(self.tmp, f'{name}.log'), 'w')
+        self.logs.append(log)
+        p = subprocess.Popen(argv, stdout=log, stderr=subprocess.STDOUT, cwd=self.tmp,
+                             env=env or dict(os.environ))
+        self.procs.append(p)
+        return p
+
+    def worker(self, name, env=None):
+        """Start a worker without a nanny (a SIGKILL is a real loss) and wait until the
+        scheduler has it."""
+        from distributed import Client
+        p = self._start(name, [DASK, 'worker', self.address, '--host', '127.0.0.1',
+                               '--nthreads', '1', '--no-nanny', '--no-dashboard', '--name',
+                               name], env)
+        with Client(self.address, timeout=TIMEOUT) as c:
+            _wait(lambda: any(w.get('name') == name for w in
+                              c.scheduler_info()['workers'].values()), f'worker {name}')
+        return p
+
+    def stop(self):
+        for p in reversed(self.procs):
+            if p.poll() is None:
+                p.terminate()
+        for p in self.procs:
+            try:
+                p.wait(timeout=20)
+            except subprocess.TimeoutExpired:
+                p.kill()
+                p.wait()
+        for log in self.logs:
+            log.close()
+
+
+@pytest.fixture(scope='module')
+def cluster(tmp_path_factory):
+    c = Cluster(str(tmp_path_factory.mktemp('dask')))
+    try:
+        c.worker('w1')
+        c.worker('w2')
+        yield c
+    finally:
+        c.stop()
+
+
+def _rows(path):
+    return {grid.row_key(r): r for r in store.load(str(path))}
+
+
+def test_distributed_rows_equal_the_local_ones_bit_for_bit(cluster, tmp_path, capsys):
+    """The same grid on the two workers and on this machine's processes: the same cells, each
+    row identical (every metric to the last bit), each cell once."""
+    assert app.main(GRID + ['--out', str(tmp_path / 'd'), '--scheduler', cluster.address,
+                            '--chunk', '2']) == 0
+    assert 'on 2 Dask workers (2 threads)' in capsys.readouterr().err
+    assert app.main(GRID + ['--out', str(tmp_path / 'l'), '--workers', '2']) == 0
+    d, lo = _rows(tmp_path / 'd' / store.RESULTS), _rows(tmp_path / 'l' / store.RESULTS)
+    assert len(d) == 2 * 2 * 2 and d == lo
+    assert len(store.load(str(tmp_path / 'd' / store.RESULTS))) == len(d)
+
+
+def test_a_worker_killed_in_the_middle_loses_nothing(cluster, tmp_path):
+    """SIGKILL to a third worker while the sweep runs: its chunks go to the others, the file
+    ends complete, no cell twice, every row the local one's."""
+    victim = cluster.worker('victim')
+    out = tmp_path / 'k'
+    masses = ','.join(f'{0.5 + 0.25 * i:g}' for i in range(48))
+    argv = ['--scenario', 'circle', '--mass', masses, '--duration', '2', '--chunk', '1',
+            '--quiet', '--no-figures']
+    p = subprocess.Popen([sys.executable, '-P', '-m', 'quad_bsmc.apps.sweep'] + argv
+                         + ['--out', str(out), '--scheduler', cluster.address],
+                         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    res = out / store.RESULTS
+
+    def started():
+        return res.exists() and len(store.load(str(res))) >= 3
+    _wait(lambda: started() or p.poll() is not None, 'three cells done')
+    assert p.poll() is None, p.communicate()
+    victim.send_signal(signal.SIGKILL)
+    victim.wait(timeout=TIMEOUT)
+    _, err = p.communicate(timeout=300)
+    assert p.returncode == 0, err
+    rows = store.load(str(res))
+    keys = [grid.row_key(r) for r in rows]
+    assert len(keys) == 48 and len(set(keys)) == 48
+    assert app.main(argv + ['--out', str(tmp_path / 'l'), '--workers', '2']) == 0
+    assert {grid.row_key(r): r for r in rows} == _rows(tmp_path / 'l' / store.RESULTS)
+
+
+def test_a_worker_of_another_install_is_refused(tmp_path, capsys):
+    """A worker whose quad_bsmc differs by one comment (same version number): the client
+    names it, says both fingerprints, exits 2 and flies nothing."""
+    import quad_bsmc
+    import quad_sim
+    other = tmp_path / 'other'
+    for pkg in (quad_bsmc, quad_sim):
+        shutil.copytree(os.path.dirname(pkg.__file__), other / pkg.__name__,
+                        ignore=shutil.ignore_patterns('__pycache__'))
+    with open(other / 'quad_bsmc' / 'sweep' / 'fly.py', 'a', encoding='utf-8') as f:
+        f.write('# another install\n')
+    c = Cluster(str(tmp_path))
+    try:
+        c.worker('odd', env=dict(os.environ, PYTHONPATH=str(other)))
+        rc = app.main(GRID + ['--out', str(tmp_path / 'v'), '--scheduler', c.address])
+    finally:
+        c.stop()
+    err = capsys.readouterr().err.strip().splitlines()
+    assert rc == 2 and len(err) == 1, err
+    assert err[0].startswith('quad_sweep: worker tcp://127.0.0.1:') and 'runs quad_bsmc' in err[0]
+    assert fly.fingerprint() in err[0] and 'install the same quad_bsmc' in err[0]
+    assert not (tmp_path / 'v' / store.RESULTS).exists()
+
+
+def test_an_unreachable_scheduler_is_one_line_and_exit_2(tmp_path):
+    """Nothing listens at the address: one line, exit 2, within the connect timeout."""
+    p = subprocess.run([sys.executable, '-P', '-m', 'quad_bsmc.apps.sweep'] + GRID
+                       + ['--out', str(tmp_path / 'u'), '--scheduler', 'tcp://127.0.0.1:9'],
+                       capture_output=True, text=True, timeout=60)
+    err = p.stderr.strip().splitlines()
+    assert p.returncode == 2 and len(err) == 1, p.stderr
+    assert err[0].startswith('quad_sweep: --scheduler tcp://127.0.0.1:9: cannot reach')

@@ -2,8 +2,10 @@
 The suite's "beyond the paper" part (issue 11, docs/MODEL.md 2.10 and 5.8): a payload
 nobody told the controller about. Per run, what the mass estimate did
 (quad_bsmc.mass_estimate.estimate()); in the report, the tables of the suite 'beyond'
-(section()): the unknown-mass sweeps on the circle and the figure-eight, the other cases (full wind, odometry noise), the payload changes, and
-the issue's targets, each answered with the measured number.
+(section()): the unknown-mass sweeps on the circle and the figure-eight, the other cases
+(full wind, odometry noise), the payload changes, the issue's targets, each answered with the
+measured number, and the robustness map over mass x wind scale (the group 'map', flown and
+drawn by quad_bsmc.sweep, the code of quad_sweep).
 
 A run's variant is its law and what the controller was told: 'absmc' (not told, estimates),
 'bsmc+kf' (not told, the hover-thrust KF baseline), '<law> told' (ctrl_mass: true) and
@@ -13,15 +15,14 @@ A run's variant is its law and what the controller was told: 'absmc' (not told, 
 import math
 import os
 
-import numpy as np
-
 from quad_bsmc import control_core as cc
 from quad_bsmc.mass_estimate import true_mass
-from quad_bsmc.metrics import BOUND_POS, BOUND_T0, bounded
+from quad_bsmc.metrics import BOUND_T0
 from quad_bsmc.metrics_table import fmt
+from quad_bsmc.sweep import maps
 
 GROUPS = ('mass_circle', 'mass_figure8', 'cases', 'payload')   # the suite's beyond groups
-MAP_GROUP = 'map'   # the robustness map: total IAE over mass x wind scale
+MAP_GROUP = 'map'   # the robustness map: total IAE over mass x wind scale (quad_bsmc.sweep)
 VARIANTS = ('bsmc told', 'absmc', 'bsmc+kf', 'bsmc not told', 'bsc told', 'bsc not told',
             'smc told', 'smc not told')
 TARGET_RATIO = {'mass': 1.15, 'noise': 1.25, 'nominal': 1.05, 'chatter': 1.5}  # issue 11
@@ -246,103 +247,29 @@ def estimate_figure(results, path, dpi=90):
     return plots.save(fig, path, dpi)
 
 
-def _map_index(results):
-    """Return {(mass, wind scale, variant): run} of the map group."""
-    return {(r.scenario.mass, r.scenario.wind_scale, variant(r)): r for r in results
-            if r.group == MAP_GROUP}
-
-
-def _is_bounded(r):
-    return bounded(r.metrics, r.metrics['duration_s'] - r.metrics['dt'])
+def map_points(results):
+    """Return the quad_bsmc.sweep.maps Points of the map group's runs."""
+    return [maps.Point(variant(r), r.scenario.mass, r.scenario.wind_scale,
+                       r.metrics['iae']['total'], r.metrics['diverged'], r.metrics['bounded'])
+            for r in results if r.group == MAP_GROUP]
 
 
 def _map(results, figs):
-    idx = _map_index(results)
-    if not idx:
-        return []
-    masses = sorted({k[0] for k in idx})
-    winds = sorted({k[1] for k in idx})
-    variants = [v for v in VARIANTS if any(k[2] == v for k in idx)]
-    L = ['### Robustness map: total IAE over mass and wind scale (circle)\n',
-         f'Bounded: not diverged, rotor commands valid and the position error below '
-         f'{BOUND_POS:g} m from {BOUND_T0:g} s on. Per variant: the cells it stays bounded in; '
-         'the masses bounded at every wind scale; the largest wind scale bounded at every '
-         'mass.\n',
-         '| variant | bounded cells | masses bounded at every wind [kg] | wind bounded at '
-         'every mass |', '|---|---|---|---|']
-    for v in variants:
-        ok = {(m, w): (idx.get((m, w, v)) is not None and _is_bounded(idx[(m, w, v)]))
-              for m in masses for w in winds}
-        all_w = [m for m in masses if all(ok[(m, w)] for w in winds)]
-        all_m = [w for w in winds if all(ok[(m, w)] for m in masses)]
-        L.append(f'| {v} | {sum(ok.values())} of {len(ok)} | '
-                 f'{", ".join(f"{m:g}" for m in all_w) or "none"} | '
-                 f'{f"{max(all_m):g}" if all_m else "none"} |')
-    L.append('')
     fig = (figs or {}).get('robustness_map')
-    if fig:
-        L.append(f'![robustness map](figures/{os.path.basename(fig)})\n')
-    L += ['Total IAE (six axes) per cell; † not bounded, – diverged.\n']
-    for v in variants:
-        L += [f'**{v}**\n', '| mass [kg] \\ wind | ' + ' | '.join(f'{w:g}' for w in winds)
-              + ' |', '|' + '---|' * (len(winds) + 1)]
-        for m in masses:
-            cells = []
-            for w in winds:
-                r = idx.get((m, w, v))
-                if r is None:
-                    cells.append('')
-                elif r.metrics['diverged']:
-                    cells.append('–')
-                else:
-                    cells.append(fmt(r.metrics['iae']['total'], 2)
-                                 + ('' if _is_bounded(r) else '†'))
-            L.append(f'| {m:g} | ' + ' | '.join(cells) + ' |')
-        L.append('')
-    return L
+    return maps.section(map_points(results), VARIANTS, 'circle',
+                        f'figures/{os.path.basename(fig)}' if fig else None)
 
 
 def map_figure(results, path, dpi=90):
-    """Write the heat maps of log10 total IAE over mass x wind, one per variant, cells not
-    bounded marked x; return the path, or None without map runs."""
-    from quad_bsmc import plots
-    idx = _map_index(results)
-    if not idx:
-        return None
-    masses = sorted({k[0] for k in idx})
-    winds = sorted({k[1] for k in idx})
-    variants = [v for v in VARIANTS if any(k[2] == v for k in idx)]
-    plt = plots.pyplot()
-    ncol = 4
-    nrow = -(-len(variants) // ncol)
-    fig, axs = plt.subplots(nrow, ncol, figsize=(3.4 * ncol, 3.2 * nrow), squeeze=False,
-                            constrained_layout=True)
-    for ax in axs.flat[len(variants):]:
-        ax.axis('off')
-    for ax, v in zip(axs.flat, variants):
-        z = np.full((len(masses), len(winds)), np.nan)
-        for i, m in enumerate(masses):
-            for j, w in enumerate(winds):
-                r = idx.get((m, w, v))
-                if r is not None and not r.metrics['diverged']:
-                    z[i, j] = np.log10(max(r.metrics['iae']['total'], 1e-9))
-                if r is not None and not _is_bounded(r):
-                    ax.text(j, i, 'x', ha='center', va='center', fontsize=7)
-        im = ax.imshow(z, origin='lower', aspect='auto', vmin=0.0, vmax=4.0, cmap='viridis')
-        ax.set_xticks(range(len(winds)), [f'{w:g}' for w in winds], fontsize=6)
-        ax.set_yticks(range(len(masses)), [f'{m:g}' for m in masses], fontsize=6)
-        ax.set_title(v, fontsize=9)
-        ax.set_xlabel('wind scale', fontsize=7)
-        ax.set_ylabel('mass [kg]', fontsize=7)
-    fig.colorbar(im, ax=axs.ravel().tolist(), label='log10 total IAE [-] (x: not bounded)',
-                 shrink=0.8)
-    return plots.save(fig, path, dpi)
+    """Write the heat maps of the map group (quad_bsmc.sweep.maps.figure); return the path,
+    or None without map runs."""
+    return maps.figure(map_points(results), VARIANTS, path, dpi)
 
 
 def section(results, figs=None):
     """Return the Markdown lines of the beyond tables (empty without beyond runs)."""
     idx = _index(results)
-    if not idx and not _map_index(results):
+    if not idx and not any(r.group == MAP_GROUP for r in results):
         return []
     L = ['## Beyond the paper: a payload nobody told the controller about\n',
          'docs/MODEL.md 2.10 (absmc and the KF baseline) and 5.8 (payload changes); IAE on '

@@ -5,7 +5,8 @@ Each run flies in-process on the cores (quad_bsmc.closed_loop, ~0.1 s per 50 s r
 the four-process ROS graph (quad_sim.graph, one bag per run, read back by
 quad_bsmc.analysis.load_run). Both give a quad_bsmc.record.Record and the metrics are
 quad_bsmc.metrics.extended() of it for both, so the two modes agree to rounding (checked on
-every run in graph mode: the same run is also flown in-process).
+every run in graph mode: the same run is also flown in-process). In-process, the robustness
+map's runs (the suite beyond's group 'map') go through quad_sweep's engine on every core.
 """
 
 import os
@@ -14,10 +15,12 @@ import time
 from dataclasses import dataclass, field
 
 from quad_bsmc import metrics
-from quad_bsmc.mass_estimate import estimate
 from quad_bsmc.record import Record
+from quad_bsmc.suite import beyond
+from quad_bsmc.sweep import engine, fly
+from quad_bsmc.sweep.grid import Job, noisy
 from quad_sim.cli import EXIT_DIVERGED, EXIT_OK
-from quad_sim.config import ConfigError, defaults, PLANT_SPECS, validate, VEHICLE_SPECS
+from quad_sim.config import ConfigError
 
 AGREE_REL = 1e-6      # [-] graph vs in-process agreement required on every metric
 
@@ -49,31 +52,18 @@ def safe_name(label):
     return re.sub(r'[^A-Za-z0-9_.-]+', '_', label)
 
 
-def _vehicle_and_plant():
-    veh = defaults(VEHICLE_SPECS, ('vehicle.yaml',), ('plant_sim',))
-    plant = defaults(PLANT_SPECS, ('vehicle.yaml',), ('plant_sim',))
-    return veh, plant
-
-
 def controller_params(item):
     """
     Return the controller parameters of a run: config defaults plus the item's overrides.
 
     :raises ConfigError: an override that is not a valid controller parameter
     """
-    from quad_bsmc.controllers import CONTROLLER_SPECS, default_params
-    cp = default_params()
-    if item.params:
-        cp.update(validate(CONTROLLER_SPECS, item.params, f'suite item {item.label}',
-                           require_all=False))
-    return cp
+    return fly.controller_params(item.params, f'suite item {item.label}')
 
 
 def has_sensor_model(scn):
     """Return True if the scenario has odometry noise or delay."""
-    noise = scn.odom_noise or {}
-    return scn.odom_delay > 0.0 or any(noise.get(k, 0.0) > 0.0 for k in
-                                       ('pos_std', 'att_std', 'vel_std', 'rate_std'))
+    return scn.odom_delay > 0.0 or noisy(scn)
 
 
 def select(items, only):
@@ -96,10 +86,8 @@ def run_in_process(item, duration=None):
 
     :param duration: override of the scenario's duration [s]
     """
-    from quad_bsmc import closed_loop
-    veh, plant = _vehicle_and_plant()
-    scn = item.scenario.with_(duration=duration)
-    return closed_loop.run(scn, veh, plant, controller_params(item))
+    veh, plant = fly.vehicle_and_plant()
+    return fly.fly(item.scenario.with_(duration=duration), controller_params(item), veh, plant)
 
 
 def run_graph(item, bag_root, duration=None, domain_id=None, timeout=5.0):
@@ -125,10 +113,33 @@ def run_graph(item, bag_root, duration=None, domain_id=None, timeout=5.0):
     return load_run(bag_path)
 
 
+def _sweep_map(items, duration, workers):
+    """Fly the map group's items through the sweep's engine; return {label: (metrics,
+    estimate, wall [s])}."""
+    jobs = [Job(it, it.scenario.with_(duration=duration), controller_params(it))
+            for it in items if it.group == beyond.MAP_GROUP]
+    if not jobs:
+        return {}
+    out = {}
+
+    def keep(done):
+        out.update({jb.cell.label: (m, e, wall) for jb, m, e, wall in done})
+    eng = engine.LocalEngine(workers or os.cpu_count() or 1)
+    try:
+        engine.run(jobs, eng, keep)
+    finally:
+        eng.close(cancel=True)
+    return out
+
+
 def run_items(items, mode='in-process', duration=None, bag_root=None, domain_id=None,
-              progress=None, on_result=None, keep=()):
+              progress=None, on_result=None, keep=(), workers=None):
     """
-    Fly and measure suite items one after the other; return their RunResults.
+    Fly and measure suite items; return their RunResults in the items' order.
+
+    In-process, the runs of the group beyond.MAP_GROUP (the robustness map) are flown first,
+    in parallel on `workers` processes by quad_sweep's engine (quad_bsmc.sweep), the others
+    one after the other here; both fly and measure with quad_bsmc.sweep.fly.
 
     :param mode: 'in-process' or 'graph' (each graph run is also flown in-process, and a
         relative difference above AGREE_REL on any metric is a note of the run)
@@ -138,21 +149,31 @@ def run_items(items, mode='in-process', duration=None, bag_root=None, domain_id=
     :param on_result: callable(RunResult) while the run's record is still attached
     :param keep: labels whose RunResult keeps its record (the others drop it: 50 s runs are
         ~10 MB each)
+    :param workers: in-process: the processes that fly the map group (the robustness map,
+        quad_bsmc.sweep: its runs have no record, so no on_result)
     """
     say = progress or (lambda s: None)
+    swept = _sweep_map(items, duration, workers) if mode != 'graph' else {}
     results = []
     for i, it in enumerate(items):
         scn = it.scenario.with_(duration=duration)
         notes = []
+        if it.label in swept:
+            m, est, wall = swept[it.label]
+            results.append(RunResult(it.label, it.group, scn, it.params, mode, m, wall,
+                                     estimate=est))
+            say(f'[{i + 1}/{len(items)}] {it.label}: {mode} (sweep), total IAE '
+                f'{m["iae"]["total"]:.4f}, CI {m["chattering_index"]:.3g}, {wall:.1f} s wall')
+            continue
         t0 = time.monotonic()
         if mode == 'graph':
             rec = run_graph(it, bag_root, duration=duration, domain_id=domain_id)
         else:
             rec = run_in_process(it, duration=duration)
         wall = time.monotonic() - t0
-        m = metrics.extended(rec)
+        m, est = fly.measure(rec, scn)
         res = RunResult(it.label, it.group, scn, it.params, mode, m, wall, rec, notes,
-                        estimate=estimate(rec, scn))
+                        estimate=est)
         if mode == 'graph':
             ref = metrics.extended(run_in_process(it, duration=duration))
             res.agreement = metrics.max_rel_diff(m, ref)

@@ -153,3 +153,25 @@ def test_ctrl_c_leaves_a_valid_partial_file_that_a_rerun_completes(tmp_path):
     keys = [grid.row_key(json.loads(x)) for x in lines(res)]
     assert len(keys) == 40 and len(set(keys)) == 40
     assert os.path.exists(out / app.SUMMARY)
+
+
+def test_the_suites_map_is_flown_and_drawn_by_the_sweep():
+    """The suite beyond's group 'map' goes through the sweep's engine: each run's metrics and
+    estimate are those of the suite's own in-process run to the last bit, it keeps no record,
+    and the report's map is maps.section of its points."""
+    from quad_bsmc.suite import beyond, runner
+    from quad_sim.scenarios import load_suite
+    items = [it for it in load_suite('beyond') if it.group == beyond.MAP_GROUP]
+    pick = [items[0], items[len(items) // 2], items[-1]]
+    other = [it for it in load_suite('beyond') if it.group == 'payload'][:1]
+    res = runner.run_items(pick + other, duration=1.0, workers=2, keep=(other[0].label,))
+    assert [r.label for r in res] == [it.label for it in pick + other]
+    for it, r in zip(pick, res):
+        scn = it.scenario.with_(duration=1.0)
+        m, e = fly.measure(runner.run_in_process(it, duration=1.0), scn)
+        assert r.record is None and repr((r.metrics, r.estimate)) == repr((m, e))
+    assert res[-1].record is not None
+    pts = beyond.map_points(res)
+    assert len(pts) == 3
+    assert beyond._map(res, {}) == maps.section(pts, beyond.VARIANTS, 'circle')
+    assert any(line.startswith('| bsmc told | ') for line in beyond.section(res))

@@ -25,7 +25,10 @@ scenarios; .png: the convergence plot. A checkpoint (--checkpoint, default
 FILE.ckpt.json) is written after every generation; --resume continues from it with the
 settings stored in it and gives the result of an uninterrupted run. All runs advance
 side by side by default (--together), their children scored in one batch; the result does
-not depend on it.
+not depend on it. With --scheduler tcp://HOST:8786 each run goes alone to a worker of a Dask
+cluster (quad_bsmc.sweep.engine; every worker checked to run this install) and the result is
+the same to the last bit (the wall times aside); the checkpoint is written as each run comes
+back.
 
 Bad input prints one line on stderr and exits 2.
 """
@@ -34,6 +37,7 @@ import json
 import math
 import os
 import sys
+import threading
 import time
 
 import numpy as np
@@ -43,6 +47,8 @@ from quad_bsmc import ga as G
 from quad_bsmc.controllers import CONTROLLER_NODE, default_params, gain_array
 from quad_bsmc.laws import GAIN_SHAPE, LAWS
 from quad_bsmc.laws.base import CHANNELS
+from quad_bsmc.sweep.engine import check_result, DaskEngine, EngineError
+from quad_bsmc.sweep.fly import fingerprint
 from quad_sim.config import ConfigError, defaults, PLANT_SPECS, VEHICLE_SPECS
 from quad_sim.scenarios import get_scenario, load_scenarios
 from quad_sim.cli import EXIT_OK, EXIT_USAGE, unknown_text, UsageError, UsageParser
@@ -336,6 +342,9 @@ def build_parser():
     ap.add_argument('--together', type=int, metavar='N',
                     help='runs advanced side by side in one batch (default: all; the '
                          'result does not depend on it)')
+    ap.add_argument('--scheduler', metavar='ADDRESS',
+                    help='Dask scheduler (tcp://HOST:8786): each run alone on a worker, the '
+                         'same result as here (default: this machine)')
     ap.add_argument('--quiet', action='store_true', help='no progress bar')
     return ap
 
@@ -452,7 +461,9 @@ class Tuner:
                     seed=run_seed(self.st, r), initial=init)
 
     def checkpoint(self):
-        """Write the checkpoint file (atomically)."""
+        """Write the checkpoint file (atomically; none on a worker: checkpoint None)."""
+        if self.st['checkpoint'] is None:
+            return
         G.save_json(self.st['checkpoint'], {
             'version': CHECKPOINT_VERSION, 'settings': self.st,
             'runs': sorted(self.runs, key=lambda r: r['run']),
@@ -493,11 +504,52 @@ class Tuner:
         self.runs.sort(key=lambda r: r['run'])
         return self.runs
 
+    def run_on(self, eng, progress=None):
+        """
+        Run the remaining runs each alone on a worker of a quad_bsmc.sweep.engine engine
+        (run_alone: the result of a run does not depend on where or with what it runs);
+        checkpoint as each comes back; return the finished runs sorted by run index.
+
+        :param progress: optional callable(tuner, run dict) after every finished run
+        """
+        while self.next_run < self.st['runs']:
+            self.active.append([self.next_run, self._new_ga(self.next_run), 0.0])
+            self.next_run += 1
+        self.checkpoint()
+        futs = {eng.submit(run_alone, self.st, {'run': r, 'ga': ga.state_dict(), 'time': t}): r
+                for r, ga, t in self.active}
+        for fut in eng.as_completed(list(futs)):
+            res = fut.result()
+            check_result(res)
+            self.runs.append(res['run'])
+            self.active = [a for a in self.active if a[0] != futs[fut]]
+            self.checkpoint()
+            if progress:
+                progress(self, res['run'])
+        self.runs.sort(key=lambda r: r['run'])
+        return self.runs
+
     def best_so_far(self):
         """Return the lowest J of the finished runs and the running ones."""
         js = [r['j'] for r in self.runs]
         js += [float(np.min(ga.scores)) for _, ga, _ in self.active if ga.scores is not None]
         return min(js) if js else math.inf
+
+
+_ALONE = threading.Lock()   # one run at a time per worker process (numba's parallel layer)
+
+
+def run_alone(settings, state):
+    """
+    Run one GA run from its state to its end on this machine, with no checkpoint (a worker's
+    task of Tuner.run_on); return {'fingerprint': this install's, 'run': its run dict}.
+    """
+    with _ALONE:
+        problem = TuneProblem(settings['law'], settings['scenarios'], settings['duration'],
+                              None, settings.get('ctrl_mass', True))
+        tuner = Tuner(dict(settings, checkpoint=None), problem, active=[state])
+        tuner.next_run = settings['runs']
+        return {'fingerprint': fingerprint(), 'run': tuner.run()[0]}
 
 
 def summarize(st, problem, runs):
@@ -559,7 +611,8 @@ def print_summary(hist, out=None):
                   f'{", DIVERGED" if d["diverged"] else ""})', file=out)
 
 
-def tune(settings, runs=None, active=None, quiet=False, threads=None, together=None):
+def tune(settings, runs=None, active=None, quiet=False, threads=None, together=None,
+         scheduler=None):
     """
     Run (or resume) the protocol and write the YAML, JSON and PNG; return the history.
 
@@ -568,7 +621,9 @@ def tune(settings, runs=None, active=None, quiet=False, threads=None, together=N
     :param quiet: no progress bar
     :param threads: batch threads
     :param together: runs advanced side by side (default: all)
+    :param scheduler: a Dask scheduler's address: each run on a worker (Tuner.run_on)
     :raises UsageError: bad scenario or configuration
+    :raises quad_bsmc.sweep.engine.EngineError: unreachable scheduler, other installs
     """
     problem = TuneProblem(settings['law'], settings['scenarios'], settings['duration'],
                           threads, settings.get('ctrl_mass', True))
@@ -592,11 +647,23 @@ def tune(settings, runs=None, active=None, quiet=False, threads=None, together=N
         bar.set_postfix_str(f'runs done {len(t.runs)}/{settings["runs"]}, best J '
                             f'{t.best_so_far():.5g}')
 
+    def finished(t, run):
+        bar.update(settings['generations'])
+        bar.set_postfix_str(f'runs done {len(t.runs)}/{settings["runs"]}, best J '
+                            f'{t.best_so_far():.5g}')
+
+    eng = None
     try:
-        tuner.run(progress if bar is not None else None)
+        if scheduler:
+            eng = DaskEngine(scheduler)
+            tuner.run_on(eng, finished if bar is not None else None)
+        else:
+            tuner.run(progress if bar is not None else None)
     finally:
         if bar is not None:
             bar.close()
+        if eng is not None:
+            eng.close()
     hist = summarize(settings, problem, tuner.runs)
     best = np.array([hist['best_genes'][n] for n in hist['gene_order']])
     items = ', '.join(f'{n}:{w:g}' for n, w in settings['scenarios'])
@@ -623,11 +690,12 @@ def main(argv=None):
             st['scenarios'] = [tuple(s) for s in st['scenarios']]
             st['checkpoint'] = args.resume
             hist = tune(st, data['runs'], data['active'], args.quiet, args.threads,
-                        args.together)
+                        args.together, args.scheduler)
         else:
             st = settings_from_args(args)
-            hist = tune(st, quiet=args.quiet, threads=args.threads, together=args.together)
-    except UsageError as exc:
+            hist = tune(st, quiet=args.quiet, threads=args.threads, together=args.together,
+                        scheduler=args.scheduler)
+    except (UsageError, EngineError) as exc:
         print(f'quad_tune: error: {exc}', file=sys.stderr)
         return EXIT_USAGE
     except KeyboardInterrupt:

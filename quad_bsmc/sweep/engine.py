@@ -50,9 +50,9 @@ class LocalEngine:
             self.slots, mp_context=multiprocessing.get_context('spawn'),
             initializer=_ignore_sigint)
 
-    def submit(self, chunk):
-        """Return the future of fly_chunk(chunk)."""
-        return self._pool.submit(fly.fly_chunk, chunk)
+    def submit(self, fn, *args):
+        """Return the future of fn(*args) (fn importable by name, e.g. fly.fly_chunk)."""
+        return self._pool.submit(fn, *args)
 
     def as_completed(self, futures):
         """Yield the futures as they complete."""
@@ -94,9 +94,10 @@ class DaskEngine:
         n = len(self.client.nthreads())
         self.where = f'{n} Dask worker{"s" if n != 1 else ""} ({self.slots} threads) at {address}'
 
-    def submit(self, chunk):
-        """Return the future of fly_chunk(chunk) on the cluster."""
-        return self.client.submit(fly.fly_chunk, chunk, pure=False)
+    def submit(self, fn, *args):
+        """Return the future of fn(*args) on the cluster (fn importable by name on the
+        workers, e.g. fly.fly_chunk)."""
+        return self.client.submit(fn, *args, pure=False)
 
     def as_completed(self, futures):
         """Yield the futures as they complete."""
@@ -121,6 +122,17 @@ def check_fingerprints(workers, mine):
                           'differ)')
 
 
+def check_result(res):
+    """
+    :param res: a task's result, with the 'fingerprint' of the worker that made it
+    :raises EngineError: the fingerprint is not this client's
+    """
+    mine = fly.fingerprint()
+    if res['fingerprint'] != mine:
+        raise EngineError(f'a worker runs {res["fingerprint"]}, this client {mine}: '
+                          'install the same quad_bsmc on every machine')
+
+
 def run(jobs, engine, on_results, chunk=None):
     """
     Fly jobs (quad_bsmc.sweep.grid.Job) on an engine in chunks; call on_results(list of
@@ -130,21 +142,18 @@ def run(jobs, engine, on_results, chunk=None):
     :raises EngineError: a chunk came back from a worker of another install
     """
     veh, plant = fly.vehicle_and_plant()
-    mine = fly.fingerprint()
     size = chunk or chunk_size(len(jobs), engine.slots)
     pending = {}
     for i in range(0, len(jobs), size):
         part = jobs[i:i + size]
-        fut = engine.submit({'vehicle': veh, 'plant': plant,
+        fut = engine.submit(fly.fly_chunk, {'vehicle': veh, 'plant': plant,
                              'cells': [(i + j, jb.scenario, jb.ctrl_params)
                                        for j, jb in enumerate(part)]})
         pending[fut] = i
     seen = set()
     for fut in engine.as_completed(list(pending)):
         res = fut.result()
-        if res['fingerprint'] != mine:
-            raise EngineError(f'a worker runs {res["fingerprint"]}, this client {mine}: '
-                              'install the same quad_bsmc on every machine')
+        check_result(res)
         out = [(jobs[tag], m, e, wall) for tag, m, e, wall in res['results']
                if tag not in seen]
         seen.update(tag for tag, *_ in res['results'])

@@ -116,6 +116,40 @@ def test_distributed_rows_equal_the_local_ones_bit_for_bit(cluster, tmp_path, ca
     assert len(store.load(str(tmp_path / 'd' / store.RESULTS))) == len(d)
 
 
+def _no_walls(x):
+    if isinstance(x, dict):
+        return {k: _no_walls(v) for k, v in x.items() if k not in ('wall_time_s', 'out',
+                                                                    'history', 'plot',
+                                                                    'checkpoint')}
+    if isinstance(x, list):
+        return [_no_walls(v) for v in x]
+    return x
+
+
+def test_quad_tune_on_the_cluster_gives_the_local_result(cluster, tmp_path, capsys):
+    """quad_tune --scheduler: each GA run alone on a worker; the YAML is the local one's
+    byte for byte and the history the same but for the wall times; an unreachable scheduler
+    is one line, exit 2."""
+    from quad_bsmc.apps import tune
+    tiny = ['--population', '6', '--generations', '3', '--runs', '3', '--duration', '0.3',
+            '--quiet', '--no-validate', '--scenario', 'circle:1', '--scenario',
+            'circle_m12:0.5']
+    assert tune.main(tiny + ['--out', str(tmp_path / 'local.yaml')]) == 0
+    assert tune.main(tiny + ['--out', str(tmp_path / 'dask.yaml'), '--scheduler',
+                             cluster.address]) == 0
+    a, b = ((tmp_path / f'{n}.yaml').read_text() for n in ('local', 'dask'))
+    assert a == b
+    ha, hb = (json.loads((tmp_path / f'{n}.json').read_text()) for n in ('local', 'dask'))
+    assert _no_walls(ha) == _no_walls(hb) and len(hb['runs']) == 3
+    ck = json.loads((tmp_path / 'dask.ckpt.json').read_text())
+    assert [r['run'] for r in ck['runs']] == [0, 1, 2] and ck['active'] == []
+    capsys.readouterr()
+    assert tune.main(tiny + ['--out', str(tmp_path / 'u.yaml'), '--scheduler',
+                             'tcp://127.0.0.1:9']) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and err[0].startswith('quad_tune: error: --scheduler tcp://127.0.0.1:9')
+
+
 def test_a_worker_killed_in_the_middle_loses_nothing(cluster, tmp_path):
     """SIGKILL to a third worker while the sweep runs: its chunks go to the others, the file
     ends complete, no cell twice, every row the local one's."""

@@ -42,6 +42,7 @@ test: setup
 bench: setup
 	$(PY) -P -m quad_bsmc.apps.bench
 	$(PY) -P -m quad_bsmc.apps.bench_ga
+	$(PY) -P -m quad_bsmc.apps.bench_sweep
 
 clean:
 	rm -rf $(VENV) build *.egg-info .numba_cache .ros_log

@@ -25,10 +25,8 @@ scenarios; .png: the convergence plot. A checkpoint (--checkpoint, default
 FILE.ckpt.json) is written after every generation; --resume continues from it with the
 settings stored in it and gives the result of an uninterrupted run. All runs advance
 side by side by default (--together), their children scored in one batch; the result does
-not depend on it. With --scheduler tcp://HOST:8786 each run goes alone to a worker of a Dask
-cluster (quad_bsmc.sweep.engine; every worker checked to run this install) and the result is
-the same to the last bit (the wall times aside); the checkpoint is written as each run comes
-back.
+not depend on it. With --scheduler tcp://HOST:8786 each run goes alone to a Dask worker
+(quad_bsmc.sweep.engine): the same result to the last bit, wall times aside.
 
 Bad input prints one line on stderr and exits 2.
 """
@@ -505,13 +503,8 @@ class Tuner:
         return self.runs
 
     def run_on(self, eng, progress=None):
-        """
-        Run the remaining runs each alone on a worker of a quad_bsmc.sweep.engine engine
-        (run_alone: the result of a run does not depend on where or with what it runs);
-        checkpoint as each comes back; return the finished runs sorted by run index.
-
-        :param progress: optional callable(tuner, run dict) after every finished run
-        """
+        """Run the remaining runs each alone (run_alone) on a worker of a sweep engine, with
+        a checkpoint and progress(tuner, run dict) as each comes back; return run()'s."""
         while self.next_run < self.st['runs']:
             self.active.append([self.next_run, self._new_ga(self.next_run), 0.0])
             self.next_run += 1
@@ -540,10 +533,8 @@ _ALONE = threading.Lock()   # one run at a time per worker process (numba's para
 
 
 def run_alone(settings, state):
-    """
-    Run one GA run from its state to its end on this machine, with no checkpoint (a worker's
-    task of Tuner.run_on); return {'fingerprint': this install's, 'run': its run dict}.
-    """
+    """Run one GA run from its state to its end, no checkpoint (a worker's task of run_on);
+    return {'fingerprint': this install's, 'run': its run dict}."""
     with _ALONE:
         problem = TuneProblem(settings['law'], settings['scenarios'], settings['duration'],
                               None, settings.get('ctrl_mass', True))
@@ -628,6 +619,7 @@ def tune(settings, runs=None, active=None, quiet=False, threads=None, together=N
     problem = TuneProblem(settings['law'], settings['scenarios'], settings['duration'],
                           threads, settings.get('ctrl_mass', True))
     tuner = Tuner(settings, problem, runs, active, together)
+    eng = DaskEngine(scheduler) if scheduler else None
     bar = None
     if not quiet:
         from tqdm import tqdm
@@ -636,8 +628,8 @@ def tune(settings, runs=None, active=None, quiet=False, threads=None, together=N
         bar = tqdm(total=settings['runs'] * settings['generations'], initial=done,
                    desc=f'quad_tune {settings["law"]}', unit='gen', dynamic_ncols=True)
 
-    def progress(t, stepped):
-        n = 0
+    def progress(t, stepped):   # stepped [] (run_on): a run is done
+        n = 0 if stepped else settings['generations']
         for ga in stepped:
             if ga.generation > 0:
                 n += 1
@@ -647,16 +639,9 @@ def tune(settings, runs=None, active=None, quiet=False, threads=None, together=N
         bar.set_postfix_str(f'runs done {len(t.runs)}/{settings["runs"]}, best J '
                             f'{t.best_so_far():.5g}')
 
-    def finished(t, run):
-        bar.update(settings['generations'])
-        bar.set_postfix_str(f'runs done {len(t.runs)}/{settings["runs"]}, best J '
-                            f'{t.best_so_far():.5g}')
-
-    eng = None
     try:
-        if scheduler:
-            eng = DaskEngine(scheduler)
-            tuner.run_on(eng, finished if bar is not None else None)
+        if eng is not None:
+            tuner.run_on(eng, (lambda t, run: progress(t, [])) if bar is not None else None)
         else:
             tuner.run(progress if bar is not None else None)
     finally:

@@ -10,88 +10,23 @@ import shutil
 import signal
 import subprocess
 import sys
-import time
 
 import pytest
 
 from quad_bsmc.apps import sweep as app
 from quad_bsmc.sweep import fly, grid, store
+from quad_bsmc.sweep.cluster import DASK, LocalCluster, wait_for
 
-DASK = os.path.join(os.path.dirname(sys.executable), 'dask')
-TIMEOUT = 60.0   # [s] for a scheduler or worker to come up (at least 5 s for any discovery)
 GRID = ['--scenario', 'circle,noise_bsmc', '--law', 'bsmc,absmc', '--mass', '1.5,12',
         '--duration', '1', '--quiet', '--no-figures']
+TIMEOUT = 60.0   # [s] for a sweep to get going or a killed worker to be gone
 
 pytestmark = pytest.mark.skipif(not os.path.exists(DASK), reason='dask is not installed')
 
 
-def _wait(cond, what, timeout=TIMEOUT):
-    deadline = time.monotonic() + timeout
-    while time.monotonic() < deadline:
-        if cond():
-            return
-        time.sleep(0.05)
-    raise AssertionError(f'{what} within {timeout:g} s')
-
-
-class Cluster:
-    """A scheduler and its workers, processes of this test (stopped by pid)."""
-
-    def __init__(self, tmp):
-        self.tmp, self.procs, self.logs = tmp, [], []
-        sf = os.path.join(tmp, 'scheduler.json')
-        self.scheduler = self._start('scheduler', [DASK, 'scheduler', '--host', '127.0.0.1',
-                                                   '--port', '0', '--no-dashboard',
-                                                   '--scheduler-file', sf])
-        _wait(lambda: os.path.exists(sf) and os.path.getsize(sf) > 0, 'the scheduler file')
-        _wait(lambda: 'address' in self._json(sf), 'the scheduler address')
-        self.address = self._json(sf)['address']
-
-    @staticmethod
-    def _json(path):
-        try:
-            with open(path, encoding='utf-8') as f:
-                return json.load(f)
-        except ValueError:
-            return {}
-
-    def _start(self, name, argv, env=None):
-        log = open(os.path.join(self.tmp, f'{name}.log'), 'w')
-        self.logs.append(log)
-        p = subprocess.Popen(argv, stdout=log, stderr=subprocess.STDOUT, cwd=self.tmp,
-                             env=env or dict(os.environ))
-        self.procs.append(p)
-        return p
-
-    def worker(self, name, env=None):
-        """Start a worker without a nanny (a SIGKILL is a real loss) and wait until the
-        scheduler has it."""
-        from distributed import Client
-        p = self._start(name, [DASK, 'worker', self.address, '--host', '127.0.0.1',
-                               '--nthreads', '1', '--no-nanny', '--no-dashboard', '--name',
-                               name], env)
-        with Client(self.address, timeout=TIMEOUT) as c:
-            _wait(lambda: any(w.get('name') == name for w in
-                              c.scheduler_info()['workers'].values()), f'worker {name}')
-        return p
-
-    def stop(self):
-        for p in reversed(self.procs):
-            if p.poll() is None:
-                p.terminate()
-        for p in self.procs:
-            try:
-                p.wait(timeout=20)
-            except subprocess.TimeoutExpired:
-                p.kill()
-                p.wait()
-        for log in self.logs:
-            log.close()
-
-
 @pytest.fixture(scope='module')
 def cluster(tmp_path_factory):
-    c = Cluster(str(tmp_path_factory.mktemp('dask')))
+    c = LocalCluster(str(tmp_path_factory.mktemp('dask')))
     try:
         c.worker('w1')
         c.worker('w2')
@@ -165,7 +100,7 @@ def test_a_worker_killed_in_the_middle_loses_nothing(cluster, tmp_path):
 
     def started():
         return res.exists() and len(store.load(str(res))) >= 3
-    _wait(lambda: started() or p.poll() is not None, 'three cells done')
+    wait_for(lambda: started() or p.poll() is not None, 'three cells done')
     assert p.poll() is None, p.communicate()
     victim.send_signal(signal.SIGKILL)
     victim.wait(timeout=TIMEOUT)
@@ -189,7 +124,7 @@ def test_a_worker_of_another_install_is_refused(tmp_path, capsys):
                         ignore=shutil.ignore_patterns('__pycache__'))
     with open(other / 'quad_bsmc' / 'sweep' / 'fly.py', 'a', encoding='utf-8') as f:
         f.write('# another install\n')
-    c = Cluster(str(tmp_path))
+    c = LocalCluster(str(tmp_path))
     try:
         c.worker('odd', env=dict(os.environ, PYTHONPATH=str(other)))
         rc = app.main(GRID + ['--out', str(tmp_path / 'v'), '--scheduler', c.address])

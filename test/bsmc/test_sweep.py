@@ -175,3 +175,10 @@ def test_the_suites_map_is_flown_and_drawn_by_the_sweep():
     assert len(pts) == 3
     assert beyond._map(res, {}) == maps.section(pts, beyond.VARIANTS, 'circle')
     assert any(line.startswith('| bsmc told | ') for line in beyond.section(res))
+
+
+def test_the_console_script_answers_help():
+    """quad_sweep is installed beside the interpreter and answers --help with exit 0."""
+    exe = os.path.join(os.path.dirname(sys.executable), 'quad_sweep')
+    res = subprocess.run([exe, '--help'], capture_output=True, text=True, timeout=60)
+    assert res.returncode == 0 and '--scheduler ADDRESS' in res.stdout and res.stderr == ''

@@ -23,9 +23,10 @@ all four nodes in it and every pair of endpoints matched both ways: the recorder
 everything from step 0 on, and nothing is waited for once it is so.
 
 A controller of one's own (quad_bringup --controller-cmd) does not announce: it is waited for
-through the plant's own minimum only, that is, through the endpoints the plant matches itself
-(its rotor_cmd publisher, and one of the wait_subscribers odom subscribers); its reference
-subscription gets the latched chunks whenever it matches.
+through the plant's own minimum (its rotor_cmd publisher, and one of the wait_subscribers odom
+subscribers) and the recorder's (a rotor_cmd publisher), that is, through the endpoints those
+two match themselves; its reference subscription gets the latched chunks whenever it
+matches.
 """
 
 from quad_sim.cli import GRAPH_NODES, Topic

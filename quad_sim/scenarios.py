@@ -12,7 +12,7 @@ from dataclasses import dataclass, field, replace
 from quad_sim.cli import did_you_mean, unknown_text
 from quad_sim.config import ConfigError, config_path, load_param_file, load_yaml
 from quad_sim.disturbances import wind_array
-from quad_sim.model import check_mass_changes
+from quad_sim.model import check_mass_changes, MASS_RANGE  # the masses a scenario may fly
 from quad_sim.trajectories import trajectory_array
 
 SCENARIO_FILE = 'scenarios.yaml'
@@ -20,7 +20,6 @@ SCENARIO_KEYS = ('trajectory', 'duration', 'mass', 'mass_changes', 'law', 'wind'
                  'odom_noise', 'odom_delay', 'description')
 ITEM_KEYS = ('scenario', 'params', 'law', 'mass', 'wind')   # keys of a suite item
 NOISE_KEYS = ('pos_std', 'att_std', 'vel_std', 'rate_std', 'seed')
-MASS_RANGE = (0.05, 100.0)    # [kg] the masses a scenario, a suite item or a sweep may fly
 WIND_RANGE = (0.0, 10.0)      # [-] the wind scales a scenario, a suite item or a sweep may fly
 CONTROLLER_FILE = 'controller.yaml'
 CONTROLLER_NODE = 'bsmc_controller'   # docs/INTERFACES.md

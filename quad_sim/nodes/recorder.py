@@ -77,10 +77,14 @@ class RecorderNode(Node):
             self.subs.append(self.create_subscription(
                 message_class(mtype), name, self._make_cb(cid, full, rule), qos, raw=True))
         self.sim_time = SimTime(self)  # use_sim_time: fed from the /clock recording
-        # readiness (quad_sim.readiness): no minimum of its own (the graph's judge wants a
-        # publisher of every topic it records that a node of the graph publishes), until the
-        # first /clock
-        self.announcer = Announcer(self, {}, lambda: self.writer.counts.get('/clock', 0) > 0)
+        # readiness (quad_sim.readiness), until the first /clock: the graph's judge wants a
+        # publisher of every topic it records that a node of the graph publishes; its own
+        # minimum is a rotor_cmd publisher, since a controller of one's own
+        # (--controller-cmd) does not announce and so is in no pair the judge checks (a proof
+        # run's own-controller bag had 198 rotor_cmd for 3000 steps: the recorder matched it
+        # late)
+        self.announcer = Announcer(self, {f'sub {self.resolve_topic_name("rotor_cmd")}': 1},
+                                   lambda: self.writer.counts.get('/clock', 0) > 0)
 
     def _log_time(self, topic, rule, data):
         """Return the log time [ns] of a message (quad_sim.log_time decides)."""

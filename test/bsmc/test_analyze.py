@@ -317,7 +317,8 @@ def test_bag_without_controller_topics_marks_what_it_cannot_compute(run_bag, tmp
         assert m['not_available'][key].startswith('no controller_state in the bag')
     assert 'not_available' not in full
     rc, out, _ = _cli(bag)
-    rows = {ln.split()[0]: ln.split()[1] for ln in out.splitlines() if len(ln.split()) == 2}
+    # metric, unit, value: the value is the last cell
+    rows = {ln.split()[0]: ln.split()[-1] for ln in out.splitlines() if len(ln.split()) == 3}
     assert rows['iae.phi'] == rows['saturation_fraction'] == 'n/a'
     assert rows['iae.x'] == f'{full["iae"]["x"]:.4f}'
     assert sum(ln.startswith('n/a (') for ln in out.splitlines()) == 2, out

@@ -131,8 +131,12 @@ def test_ctrl_c_leaves_a_valid_partial_file_that_a_rerun_completes(tmp_path):
     """SIGINT to a running quad_sweep: exit 130 with one line, every line of results.jsonl a
     whole cell; the same command then completes the sweep, no cell twice."""
     out = tmp_path / 'c'
+    # 400 cells of 5 s (about 4 s of work on 2 quiet cores): with 40 cells of 2 s, a run
+    # niced beside a full test run had flown them all by the time the starved poll below
+    # sent its SIGINT (exit 0)
+    n = 400
     argv = [sys.executable, '-P', '-m', 'quad_bsmc.apps.sweep', '--scenario', 'circle',
-            '--mass', ','.join(str(0.5 + 0.5 * i) for i in range(40)), '--duration', '2',
+            '--mass', ','.join(f'{0.5 + 0.2 * i:g}' for i in range(n)), '--duration', '5',
             '--chunk', '1', '--workers', '2', '--quiet', '--no-figures', '--out', str(out)]
     p = subprocess.Popen(argv, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     res = out / store.RESULTS
@@ -147,11 +151,11 @@ def test_ctrl_c_leaves_a_valid_partial_file_that_a_rerun_completes(tmp_path):
     assert p.returncode == 130, err
     assert 'interrupted' in err.strip().splitlines()[-1]
     rows = [json.loads(x) for x in lines(res)]
-    assert 3 <= len(rows) < 40
+    assert 3 <= len(rows) < n
     done = subprocess.run(argv, capture_output=True, text=True, timeout=300)
     assert done.returncode == 0, done.stderr
     keys = [grid.row_key(json.loads(x)) for x in lines(res)]
-    assert len(keys) == 40 and len(set(keys)) == 40
+    assert len(keys) == n and len(set(keys)) == n
     assert os.path.exists(out / app.SUMMARY)
 
 

@@ -100,6 +100,18 @@ def split_ros_args(argv):
     return argv, []
 
 
+def interruptible():
+    """
+    Make SIGINT raise KeyboardInterrupt in this process, as in an interactive shell. A process
+    started with SIGINT ignored (a background job of a non-interactive shell, as CI scripts
+    start them) inherits that, and Python then leaves it ignored: a proof run's `kill -INT`
+    of quad_sweep flew all 400 cells and exited 0. For the command-line paths that promise
+    what Ctrl-C leaves behind.
+    """
+    import signal
+    signal.signal(signal.SIGINT, signal.default_int_handler)
+
+
 STEP0_LINE = 'step 0 now'   # plant_sim's log line as its first step begins (quad_sim.graph)
 
 

@@ -27,8 +27,8 @@ import numpy as np
 
 from quad_bsmc import metrics_table
 from quad_bsmc.metrics_table import diverged_text
-from quad_sim.cli import (about, EXIT_FAIL, EXIT_OK, EXIT_USAGE, json_text, UsageError,
-                          UsageParser, without_path)
+from quad_sim.cli import (about, EXIT_FAIL, EXIT_OK, EXIT_USAGE, interruptible, json_text,
+                          UsageError, UsageParser, without_path)
 
 PROGRESS_MIN_BYTES = 8 << 20     # show progress from this bag size on (about 15 s of run)
 REPORT_KINDS = {'.md': 'md', '.markdown': 'md', '.html': 'html', '.htm': 'html'}
@@ -394,6 +394,8 @@ def run(args, out=None, err=None):
 
 def main(argv=None):
     """Run quad_analyze."""
+    if argv is None:
+        interruptible()
     args = parse_args(sys.argv[1:] if argv is None else argv)
     try:
         return run(args)

@@ -26,7 +26,7 @@ import sys
 import time
 
 from quad_bsmc.sweep import engine, grid, maps, store
-from quad_sim.cli import EXIT_FAIL, EXIT_OK, EXIT_USAGE, UsageParser
+from quad_sim.cli import EXIT_FAIL, EXIT_OK, EXIT_USAGE, interruptible, UsageParser
 from quad_sim.config import ConfigError
 
 SUMMARY = 'summary.md'
@@ -178,6 +178,8 @@ def sweep(args, out=None, err=None):
 
 def main(argv=None):
     """Run quad_sweep."""
+    if argv is None:
+        interruptible()   # Ctrl-C leaves a valid partial results.jsonl, however started
     args = parse_args(sys.argv[1:] if argv is None else argv)
     try:
         return sweep(args)

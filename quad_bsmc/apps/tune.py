@@ -49,7 +49,7 @@ from quad_bsmc.sweep.engine import check_result, DaskEngine, EngineError
 from quad_bsmc.sweep.fly import fingerprint
 from quad_sim.config import ConfigError, defaults, PLANT_SPECS, VEHICLE_SPECS
 from quad_sim.scenarios import get_scenario, load_scenarios
-from quad_sim.cli import EXIT_OK, EXIT_USAGE, unknown_text, UsageError, UsageParser
+from quad_sim.cli import EXIT_OK, EXIT_USAGE, interruptible, unknown_text, UsageError, UsageParser
 
 DEFAULT_DURATION = 20.0            # [s] tuning run length (docs/MODEL.md 4.3)
 DEFAULT_VALIDATE = ('circle', 'figure8', 'helix', 'circle_m0.5', 'circle_m10', 'circle_m15',
@@ -664,6 +664,8 @@ def tune(settings, runs=None, active=None, quiet=False, threads=None, together=N
 
 def main(argv=None):
     """Run quad_tune; return the exit code."""
+    if argv is None:
+        interruptible()   # Ctrl-C leaves a checkpoint to resume from, however started
     args = build_parser().parse_args(argv)
     try:
         for opt, v in (('--threads', args.threads), ('--together', args.together)):

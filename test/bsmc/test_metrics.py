@@ -316,17 +316,17 @@ def test_metric_is_documented_with_a_unit(x):
 @pytest.mark.parametrize('x', [x for x in metrics.METRICS if x.shown], ids=lambda x: x.key)
 def test_shown_metric_is_in_the_table_and_hidden_when_diverged(x, extended_of):
     """A shown entry has its row(s) in the one table; an error metric reads 'diverged' for a
-    diverged run."""
+    diverged run, any other keeps its value (a row: metric, unit, value)."""
     from quad_bsmc.metrics_table import table
     m = metrics.from_log(_record())
     heads = [f'{x.key}.{p}' for p in x.parts] or [x.key]
     lines = table([('', m)]).splitlines()
+    good = {}
     for h in heads:
         row = [ln for ln in lines if ln.split()[:1] == [h]]
         assert len(row) == 1, h
+        good[h] = row[0].split()[-1]
     bad = table([('', dict(m, diverged=True))]).splitlines()
     for h in heads:
         row = [ln for ln in bad if ln.split()[:1] == [h]][0]
-        assert row.split()[-1] == ('diverged' if x.error else row.split()[-1])
-        if x.error:
-            assert row.split()[1] == 'diverged'
+        assert row.split()[-1] == ('diverged' if x.error else good[h]), row

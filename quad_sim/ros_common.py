@@ -15,7 +15,6 @@ from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescr
                                 ParameterType)
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
-from quad_sim.cdr import CDR_LE
 from quad_sim.cli import ready_line
 
 # Lockstep data: reliable and keep-all, so no message the recorder needs is overwritten.
@@ -364,6 +363,12 @@ class CdrTemplate:
 
     def _build(self):
         from rclpy.serialization import deserialize_message, serialize_message
+
+        # here, not at the top: quad_sim.cdr brings numpy and numba (quad_sim.frames), about
+        # 0.3 s of start-up CPU (python -X importtime) that the tools importing this module
+        # (quad_param, quad_topic) do not need, and that a real-time flight on two cores
+        # feels as a stall while such a tool starts (issue 14, item 4)
+        from quad_sim.cdr import CDR_LE
         if self.stamp is not None:
             stamp = _get_field(self.proto, self.stamp)
             stamp.sec, stamp.nanosec = _SENTINEL_TIME

@@ -216,7 +216,8 @@ class PlantNode(Node):
             return
         w = np.array(w)
         now_ns = self.k * self.dt_ns
-        if t < 0 or t > now_ns or t % self.dt_ns:
+        matched = 0 <= t <= now_ns and not t % self.dt_ns
+        if not matched:
             self.unmatched_last = t
             if self.unmatched.hit():
                 self.get_logger().warning(self.unmatched_text())
@@ -225,6 +226,8 @@ class PlantNode(Node):
                 self._cmd = w
             else:
                 self.stale += 1
+        elif not matched:
+            pass   # real time: it answers no state (a future or off-grid stamp): not applied
         elif not self.failsafe.command(w, t, self.k * self.dt_ns, time.monotonic()):
             self.stale += 1   # real time: the answer to a state that old is not applied
 

@@ -657,6 +657,22 @@ def test_plant_names_commands_whose_stamps_match_no_state(plant_graph):
     stamper.destroy_node()
 
 
+def test_realtime_plant_applies_no_command_that_answers_no_state(plant_graph):
+    """In real time a command stamped after the current step (another clock, or a controller
+    ahead of the plant) or off the step grid is counted as matching no state and not applied;
+    one stamped with the current step is."""
+    plant, ex, pub, log, clock = plant_graph
+    plant.vals['lockstep'] = False
+    h = plant.vehicle.hover_speed()
+    for n, t in enumerate((5 * DT_NS, DT_NS // 2), start=1):
+        pub.publish(_joint(t, [h] * 4))
+        assert _spin_until(ex, lambda: plant.unmatched.count == n)
+        assert plant.failsafe.last_cmd is None and plant.stale == 0
+    pub.publish(_joint(0, [h] * 4))
+    assert _spin_until(ex, lambda: plant.failsafe.last_cmd is not None)
+    assert plant.unmatched.count == 2 and plant.stale == 0
+
+
 def test_plant_survives_rotor_cmd_bytes_that_are_not_cdr(plant_graph):
     """Bytes that are not a JointState on rotor_cmd should be refused and counted like any
     bad command, without stopping the plant."""

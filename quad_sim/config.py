@@ -155,6 +155,24 @@ def config_path(name):
     return os.path.join(config_dir(), name)
 
 
+FASTDDS_PROFILE = 'fastdds.xml'  # in config/
+
+
+def dds_env(env):
+    """
+    Give env (os.environ, or the environment of a process to start) the DDS settings of every
+    process of the package, a user's command in the graph included: discovery on this machine
+    unless the user chose otherwise, and the package's Fast DDS profile (config/fastdds.xml:
+    reliable writers' heartbeat) unless the user named one. Return env.
+    """
+    env.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
+    if 'FASTRTPS_DEFAULT_PROFILES_FILE' not in env:
+        profile = config_path(FASTDDS_PROFILE)
+        if os.path.isfile(profile):
+            env['FASTRTPS_DEFAULT_PROFILES_FILE'] = profile
+    return env
+
+
 class _Loader(yaml.SafeLoader):
     """
     yaml.SafeLoader that also reads 1e3 and 3e-6 as floats (YAML 1.2, and what the ROS

@@ -36,7 +36,8 @@ import yaml
 from quad_sim import failsafe
 from quad_sim.cli import (EXIT_DIVERGED, EXIT_FAIL, EXIT_OK, EXIT_SILENT, EXIT_USAGE,
                           GRAPH_NODES, ready_line, signal_name, STEP0_LINE, UsageError)
-from quad_sim.config import config_path, ConfigError, load_yaml, nest, ParamSpec, validate
+from quad_sim.config import (config_path, ConfigError, dds_env, load_yaml, nest, ParamSpec,
+                             validate)
 
 NODES = GRAPH_NODES
 MODULES = {
@@ -454,8 +455,7 @@ class Graph:
 
 def node_env(domain_id=None):
     """Return the environment of the node processes."""
-    env = dict(os.environ)
-    env.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
+    env = dds_env(dict(os.environ))   # a user's --controller-cmd gets the profile too
     if domain_id is not None:
         env['ROS_DOMAIN_ID'] = str(domain_id)
     if 'HOME' not in env and 'ROS_LOG_DIR' not in env:

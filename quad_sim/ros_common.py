@@ -52,19 +52,11 @@ _TYPES = {
 }
 
 
-FASTDDS_PROFILE = 'fastdds.xml'  # in config/
-
-
 def ensure_env():
-    """Keep DDS discovery on this machine unless the user chose otherwise; give logs a home;
-    use the package's Fast DDS profile (config/fastdds.xml: reliable writers' heartbeat)
-    unless the user named one."""
-    os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
-    if 'FASTRTPS_DEFAULT_PROFILES_FILE' not in os.environ:
-        from quad_sim.config import config_path
-        profile = config_path(FASTDDS_PROFILE)
-        if os.path.isfile(profile):
-            os.environ['FASTRTPS_DEFAULT_PROFILES_FILE'] = profile
+    """The package's DDS settings (quad_sim.config.dds_env: discovery on this machine, the Fast
+    DDS profile) unless the user chose otherwise; give logs a home."""
+    from quad_sim.config import dds_env
+    dds_env(os.environ)
     if 'HOME' not in os.environ and 'ROS_LOG_DIR' not in os.environ:
         os.environ['ROS_LOG_DIR'] = os.path.join(os.getcwd(), '.ros_log')
 

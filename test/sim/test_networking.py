@@ -18,3 +18,17 @@ def test_node_and_bringup_defaults_keep_discovery_on_localhost(monkeypatch):
     assert node_env(None)['ROS_AUTOMATIC_DISCOVERY_RANGE'] == 'SUBNET'
     ros_common.ensure_env()
     assert os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] == 'SUBNET'
+
+
+def test_every_node_process_gets_the_package_fast_dds_profile(monkeypatch):
+    """Every process quad_bringup starts (a user's --controller-cmd too, which may not call
+    ensure_env) gets config/fastdds.xml as its Fast DDS profile; a user's own is kept."""
+    from quad_sim.config import config_path, FASTDDS_PROFILE
+    monkeypatch.delenv('FASTRTPS_DEFAULT_PROFILES_FILE', raising=False)
+    profile = node_env(7)['FASTRTPS_DEFAULT_PROFILES_FILE']
+    assert profile == config_path(FASTDDS_PROFILE) and os.path.isfile(profile)
+    assert '<heartbeatPeriod>' in open(profile, encoding='utf-8').read()
+    monkeypatch.setenv('FASTRTPS_DEFAULT_PROFILES_FILE', '/mine.xml')
+    assert node_env(7)['FASTRTPS_DEFAULT_PROFILES_FILE'] == '/mine.xml'
+    ros_common.ensure_env()
+    assert os.environ['FASTRTPS_DEFAULT_PROFILES_FILE'] == '/mine.xml'

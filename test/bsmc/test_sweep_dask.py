@@ -113,6 +113,35 @@ def test_a_worker_killed_in_the_middle_loses_nothing(cluster, tmp_path):
     assert {grid.row_key(r): r for r in rows} == _rows(tmp_path / 'l' / store.RESULTS)
 
 
+def test_ctrl_c_on_the_client_leaves_a_valid_partial_file_that_a_rerun_completes(cluster,
+                                                                                 tmp_path):
+    """SIGINT to quad_sweep --scheduler while the cluster flies its cells: exit 130 with one
+    line, every line of results.jsonl a whole cell; the same command on the same cluster then
+    completes the sweep, no cell twice (the local test's grid: test_sweep.py)."""
+    out = tmp_path / 'c'
+    n = 400
+    argv = [sys.executable, '-P', '-m', 'quad_bsmc.apps.sweep', '--scenario', 'circle',
+            '--mass', ','.join(f'{0.5 + 0.2 * i:g}' for i in range(n)), '--duration', '5',
+            '--chunk', '1', '--quiet', '--no-figures', '--out', str(out), '--scheduler',
+            cluster.address]
+    p = subprocess.Popen(argv, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    res = out / store.RESULTS
+    wait_for(lambda: (res.exists() and len(store.load(str(res))) >= 3) or p.poll() is not None,
+             'three cells done')
+    assert p.poll() is None, p.communicate()
+    p.send_signal(signal.SIGINT)
+    _, err = p.communicate(timeout=TIMEOUT)
+    assert p.returncode == 130, err
+    assert 'interrupted' in err.strip().splitlines()[-1]
+    with open(res, encoding='utf-8') as f:
+        rows = [json.loads(x) for x in f.read().splitlines()]   # whole lines, each a cell
+    assert 3 <= len(rows) < n
+    done = subprocess.run(argv, capture_output=True, text=True, timeout=300)
+    assert done.returncode == 0, done.stderr
+    keys = [grid.row_key(r) for r in store.load(str(res))]
+    assert len(keys) == n and len(set(keys)) == n
+
+
 def test_a_worker_of_another_install_is_refused(tmp_path, capsys):
     """A worker whose quad_bsmc differs by one comment (same version number): the client
     names it, says both fingerprints, exits 2 and flies nothing."""

@@ -255,13 +255,16 @@ def command_label(argv):
 class Graph:
     """The four processes, started and stopped together."""
 
-    def __init__(self, params_path, env, quiet, commands=None):
+    def __init__(self, params_path, env, quiet, commands=None, keep_fds=()):
         """
         Prepare (nothing starts yet).
 
         :param commands: node name -> the argv of a user's command started in its place
+        :param keep_fds: file descriptors every node inherits (a ROS domain's lock,
+            quad_sim.domains: held as long as a node lives)
         """
         self.params_path = params_path
+        self.keep_fds = tuple(keep_fds)
         self.env = env
         self.quiet = quiet
         self.commands = dict(commands or {})
@@ -283,7 +286,7 @@ class Graph:
         cmd += ['--ros-args', '--params-file', self.params_path]
         p = subprocess.Popen(cmd, env=self.env, stdout=subprocess.PIPE,
                              stderr=subprocess.STDOUT, start_new_session=True, text=True,
-                             bufsize=1)
+                             bufsize=1, pass_fds=self.keep_fds)
         self.procs[name] = p
         th = threading.Thread(target=self._pump, args=(name, p), daemon=True)
         th.start()
@@ -452,9 +455,18 @@ class Graph:
         return ' | '.join(self.logs[name][-n:])
 
 
-def node_env(domain_id=None):
-    """Return the environment of the node processes."""
+def node_env(domain_id=None, localhost=False):
+    """
+    Return the environment of the node processes.
+
+    :param localhost: discovery on this machine whatever this process's environment says
+        (ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST, no ROS_STATIC_PEERS); else LOCALHOST
+        unless it is set
+    """
     env = dict(os.environ)
+    if localhost:
+        env['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
+        env.pop('ROS_STATIC_PEERS', None)
     env.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
     if domain_id is not None:
         env['ROS_DOMAIN_ID'] = str(domain_id)
@@ -489,7 +501,7 @@ def check_command(text, option='--controller-cmd'):
 
 
 def run_graph(run, node_params, bag_path, domain_id=None, quiet=False, commands=None,
-              shared=None, flying=None):
+              shared=None, flying=None, keep_fds=(), localhost=False):
     """
     Run the graph; return (exit code, message, run info).
 
@@ -506,6 +518,11 @@ def run_graph(run, node_params, bag_path, domain_id=None, quiet=False, commands=
     :param flying: a callable run in a thread of its own once step 0 has begun, to do work
         the caller needs after the run while the supervisor only waits (quad_bringup loads
         its metric kernels there, which cost it 1 s after the run)
+    :param keep_fds: file descriptors the nodes inherit (Graph)
+    :param localhost: keep discovery on this machine whatever the environment says (node_env)
+
+    Called from a thread other than the main one (a Dask worker's), it installs no signal
+    handler (Python allows none there): the caller's process handles its signals.
     """
     info = dict(run, diverged=False)
     parent = os.path.dirname(os.path.abspath(bag_path))
@@ -519,13 +536,14 @@ def run_graph(run, node_params, bag_path, domain_id=None, quiet=False, commands=
         return EXIT_USAGE, str(exc), info
     except OSError as exc:
         return EXIT_USAGE, f'{params_path}: cannot write: {exc.strerror or exc}', info
-    graph = Graph(params_path, node_env(domain_id), quiet, commands)
+    graph = Graph(params_path, node_env(domain_id, localhost), quiet, commands, keep_fds)
     stopping = {'sig': None}
 
     def on_signal(signum, frame):
         stopping['sig'] = signum
         graph.changed.set()
-    old = {s: signal.signal(s, on_signal) for s in (signal.SIGINT, signal.SIGTERM)}
+    old = ({s: signal.signal(s, on_signal) for s in (signal.SIGINT, signal.SIGTERM)}
+           if threading.current_thread() is threading.main_thread() else {})
     code, message = EXIT_OK, ''
     try:
         # every node starts at once and the plant starts step 0 when the graph is matched

@@ -10,7 +10,8 @@ parameters (build_run) and hands them to the process supervisor, quad_sim.graph.
 (which documents the faults and exit codes); --suite runs quad_bsmc.apps.suite.
 
 Exit codes: 0 done, 1 a node failed (named on stderr), 2 bad input or an unusable bag folder,
-4 the vehicle diverged, 128 + N when stopped by signal N (130 SIGINT, 143 SIGTERM).
+4 the vehicle diverged, 128 + N when stopped by signal N (130 SIGINT, 143 SIGTERM); --suite:
+quad_bsmc.apps.suite.
 """
 
 import datetime
@@ -67,6 +68,10 @@ def parse_args(argv):
                     help='with --suite: report folder (README.md, results.json, figures/)')
     ap.add_argument('--only', metavar='NAMES', help='with --suite: comma-separated runs, '
                     'scenarios or groups to run (default: all)')
+    ap.add_argument('--scheduler', metavar='ADDRESS',
+                    help='with --suite: fly the graph runs on the workers of a Dask cluster '
+                    '(tcp://HOST:8786), each in a free ROS domain of its worker, the bags back '
+                    'here; with --in-process: the robustness map there')
     ap.add_argument('--no-figures', action='store_true', help='with --suite: skip the figures')
     ap.add_argument('--summary-figures', action='store_true',
                     help="with --suite: only the cross-run figures, not each run's")
@@ -127,6 +132,10 @@ def own_controller(args, node_params):
 def main(argv=None):
     """Run quad_bringup."""
     args = parse_args(sys.argv[1:] if argv is None else argv)
+    if args.scheduler is not None and not args.suite:
+        print('quad_bringup: --scheduler: needs --suite NAME (a single run flies here)',
+              file=sys.stderr)
+        return EXIT_USAGE
     if (args.suite or args.in_process) and args.controller_cmd is None:
         return main_from_bringup(args)
     try:

@@ -93,7 +93,11 @@ def _intro(results, meta):
     if meta['mode'] == 'graph':
         ag = [r.agreement for r in results if r.agreement is not None]
         if ag:
-            L.append('Graph mode: each run flew through the four-process ROS graph and was read '
+            where = (f' on a worker of the Dask cluster ({meta["cluster"]}), in a ROS domain '
+                     'of its own on that machine, its bag sent back here,'
+                     if meta.get('cluster') else '')
+            L.append('Graph mode: each run flew through the four-process ROS graph'
+                     f'{where} and was read '
                      f'back from its bag (under `{meta["bag_root"]}`); the same run in-process '
                      f'gives the same metrics to a relative {max(ag):.2g} at most (required: '
                      f'{AGREE_REL:g}).\n')

@@ -6,7 +6,10 @@ the four-process ROS graph (quad_sim.graph, one bag per run, read back by
 quad_bsmc.analysis.load_run). Both give a quad_bsmc.record.Record and the metrics are
 quad_bsmc.metrics.extended() of it for both, so the two modes agree to rounding (checked on
 every run in graph mode: the same run is also flown in-process). In-process, the robustness
-map's runs (the suite beyond's group 'map') go through quad_sweep's engine on every core.
+map's runs (the suite beyond's group 'map') go through quad_sweep's engine on every core, or
+on a Dask cluster. With a cluster (engine=, a quad_bsmc.sweep.engine.DaskEngine), the graph
+runs fly on its workers (quad_bsmc.suite.remote), their bags come back to bag_root, and each
+is read back and measured here as a local one is.
 """
 
 import os
@@ -90,6 +93,20 @@ def run_in_process(item, duration=None):
     return fly.fly(item.scenario.with_(duration=duration), controller_params(item), veh, plant)
 
 
+def graph_job(item, duration=None, timeout=5.0):
+    """
+    Return what flies a suite item through the graph: {'name': its bag's name, 'run': what
+    run_info.yaml records, 'params': node name -> its parameters}.
+
+    :param timeout: lockstep: wall seconds without a command before the run stops
+    """
+    from quad_bsmc.run_setup import node_params, run_of
+    scn = item.scenario.with_(duration=duration)
+    params = node_params(scn, item.params, f'suite item {item.label}',
+                         command_timeout=timeout)
+    return {'name': safe_name(item.label), 'run': run_of(scn, params), 'params': params}
+
+
 def run_graph(item, bag_root, duration=None, domain_id=None, timeout=5.0):
     """
     Fly one suite item through the four-process graph (quad_sim.graph); return the Record
@@ -98,24 +115,20 @@ def run_graph(item, bag_root, duration=None, domain_id=None, timeout=5.0):
     :raises RuntimeError: the graph failed (not: the vehicle diverged)
     """
     from quad_bsmc.analysis import load_run
-    from quad_bsmc.run_setup import node_params, run_of
     from quad_sim import graph
-    name = safe_name(item.label)
+    job = graph_job(item, duration, timeout)
     os.makedirs(bag_root, exist_ok=True)
-    scn = item.scenario.with_(duration=duration)
-    params = node_params(scn, item.params, f'suite item {item.label}',
-                         command_timeout=timeout)
-    bag_path = os.path.abspath(os.path.join(bag_root, name))
-    code, message, _ = graph.run_graph(run_of(scn, params), params, bag_path, domain_id,
+    bag_path = os.path.abspath(os.path.join(bag_root, job['name']))
+    code, message, _ = graph.run_graph(job['run'], job['params'], bag_path, domain_id,
                                        quiet=True)
     if code not in (EXIT_OK, EXIT_DIVERGED) or not os.path.isdir(bag_path):
         raise RuntimeError(f'{item.label}: graph run failed (exit {code}): {message}')
     return load_run(bag_path)
 
 
-def _sweep_map(items, duration, workers):
-    """Fly the map group's items through the sweep's engine; return {label: (metrics,
-    estimate, wall [s])}."""
+def _sweep_map(items, duration, workers, eng=None):
+    """Fly the map group's items through the sweep's engine (eng, else a local one on
+    workers processes); return {label: (metrics, estimate, wall [s])}."""
     jobs = [Job(it, it.scenario.with_(duration=duration), controller_params(it))
             for it in items if it.group == beyond.MAP_GROUP]
     if not jobs:
@@ -124,6 +137,9 @@ def _sweep_map(items, duration, workers):
 
     def keep(done):
         out.update({jb.cell.label: (m, e, wall) for jb, m, e, wall in done})
+    if eng is not None:
+        engine.run(jobs, eng, keep)
+        return out
     eng = engine.LocalEngine(workers or os.cpu_count() or 1)
     try:
         engine.run(jobs, eng, keep)
@@ -133,7 +149,7 @@ def _sweep_map(items, duration, workers):
 
 
 def run_items(items, mode='in-process', duration=None, bag_root=None, domain_id=None,
-              progress=None, on_result=None, keep=(), workers=None):
+              progress=None, on_result=None, keep=(), workers=None, eng=None):
     """
     Fly and measure suite items; return their RunResults in the items' order.
 
@@ -151,9 +167,18 @@ def run_items(items, mode='in-process', duration=None, bag_root=None, domain_id=
         ~10 MB each)
     :param workers: in-process: the processes that fly the map group (the robustness map,
         quad_bsmc.sweep: its runs have no record, so no on_result)
+    :param eng: a Dask cluster (quad_bsmc.sweep.engine.DaskEngine, the caller's to close):
+        graph mode: every graph run flies on its workers first (quad_bsmc.suite.remote), then
+        each bag is read back and measured here in the items' order; in-process: the map
+        group flies on it
     """
     say = progress or (lambda s: None)
-    swept = _sweep_map(items, duration, workers) if mode != 'graph' else {}
+    swept = _sweep_map(items, duration, workers, eng) if mode != 'graph' else {}
+    remote_walls = {}
+    if mode == 'graph' and eng is not None:
+        from quad_bsmc.suite import remote
+        remote_walls = remote.fly_all({it.label: graph_job(it, duration) for it in items},
+                                      eng, bag_root, say)
     results = []
     for i, it in enumerate(items):
         scn = it.scenario.with_(duration=duration)
@@ -166,11 +191,14 @@ def run_items(items, mode='in-process', duration=None, bag_root=None, domain_id=
                 f'{m["iae"]["total"]:.4f}, CI {m["chattering_index"]:.3g}, {wall:.1f} s wall')
             continue
         t0 = time.monotonic()
-        if mode == 'graph':
+        if it.label in remote_walls:
+            from quad_bsmc.analysis import load_run
+            rec = load_run(os.path.join(bag_root, safe_name(it.label)))
+        elif mode == 'graph':
             rec = run_graph(it, bag_root, duration=duration, domain_id=domain_id)
         else:
             rec = run_in_process(it, duration=duration)
-        wall = time.monotonic() - t0
+        wall = time.monotonic() - t0 + remote_walls.get(it.label, 0.0)   # the worker's too
         m, est = fly.measure(rec, scn)
         res = RunResult(it.label, it.group, scn, it.params, mode, m, wall, rec, notes,
                         estimate=est)

@@ -198,8 +198,8 @@ def main_from_bringup(args):
     except KeyboardInterrupt:
         if eng is None:
             raise
-        print(f'quad_bringup: interrupted: the runs not back are cancelled; the bags back are '
-              f'in {bag_root}', file=sys.stderr)
+        print('quad_bringup: interrupted: the runs not back are cancelled' + (
+            f'; the bags back are in {bag_root}' if mode == 'graph' else ''), file=sys.stderr)
         return 130
     finally:
         if eng is not None:

@@ -4,7 +4,8 @@ runs fly on the workers, each in a ROS domain of its own (quad_sim.domains), and
 come back to the client; the report's metrics are those of the same suite flown here, to the
 last bit, and every bag that came back keeps the bag contract and holds what the local one
 holds. The in-process suite's robustness map goes through the same cluster with the same
-numbers. An unreachable scheduler, and --scheduler where it does not apply, are one line and
+numbers. A worker killed while it flies: the run flies again on another, its bag whole. An
+unreachable scheduler, and --scheduler where it does not apply, are one line and
 exit 2 before anything flies."""
 
 import json
@@ -16,7 +17,7 @@ import pytest
 
 from bag_checks import bag_dirs, check_bag
 from quad_bsmc.suite import remote
-from quad_bsmc.sweep.cluster import DASK, LocalCluster
+from quad_bsmc.sweep.cluster import DASK, LocalCluster, wait_for
 
 RUNS = ['compare_smc', 'noise_bsmc']   # a law of its own; odometry noise (/ground_truth)
 SUITE = ['--suite', 'paper', '--only', ','.join(RUNS), '--duration', '2', '--no-figures']
@@ -102,6 +103,89 @@ def test_the_in_process_robustness_map_on_the_cluster_is_the_local_one(cluster, 
     (_, druns), (_, lruns) = _runs(tmp_path / 'd'), _runs(tmp_path / 'l')
     assert list(druns) == list(lruns) == labels and len(labels) == 8
     assert all(druns[k]['metrics'] == lruns[k]['metrics'] for k in druns)
+
+
+def _children(pid):
+    out = []
+    try:
+        for t in os.listdir(f'/proc/{pid}/task'):
+            with open(f'/proc/{pid}/task/{t}/children', encoding='ascii') as f:
+                out += [int(x) for x in f.read().split()]
+    except OSError:
+        pass
+    return out
+
+
+def _run_folder(pids):
+    """Return the temporary folder of the graph run whose nodes are pids (their
+    --params-file is in it), or None."""
+    for pid in pids:
+        try:
+            with open(f'/proc/{pid}/cmdline', 'rb') as f:
+                argv = f.read().decode(errors='replace').split('\0')
+        except OSError:
+            continue
+        if '--params-file' in argv:
+            return os.path.dirname(argv[argv.index('--params-file') + 1])
+    return None
+
+
+def _bag_bytes(folder):
+    bag = os.path.join(folder, 'compare_smc')
+    try:
+        return sum(os.path.getsize(os.path.join(bag, n)) for n in os.listdir(bag)
+                   if n.endswith('.mcap'))
+    except OSError:
+        return 0
+
+
+def test_a_worker_killed_while_it_flies_loses_nothing(tmp_path):
+    """The only worker is SIGKILLed while its run's bag grows; a worker started then flies
+    the run again from the start: the bag that comes back is whole (the contract, one
+    message per step flown, every step of the run) and its metrics agree with in-process."""
+    import shutil
+    import signal
+    import yaml
+    c = LocalCluster(str(tmp_path))
+    nodes, folder = [], None
+    try:
+        victim = c.worker('victim')
+        p = subprocess.Popen([sys.executable, '-P', '-m', 'quad_bsmc.apps.bringup', '--suite',
+                              'paper', '--only', 'compare_smc', '--duration', '10',
+                              '--no-figures', '--out', str(tmp_path / 'k'), '--bag-dir',
+                              str(tmp_path / 'bags'), '--scheduler', c.address],
+                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+        wait_for(lambda: _run_folder(_children(victim.pid)) or p.poll() is not None,
+                 'the run started on the victim', TIMEOUT)
+        nodes = _children(victim.pid)
+        folder = _run_folder(nodes)
+        wait_for(lambda: _bag_bytes(folder) > 200e3 or p.poll() is not None,
+                 'the bag growing on the victim', TIMEOUT)
+        assert p.poll() is None, p.communicate()
+        victim.send_signal(signal.SIGKILL)
+        victim.wait(timeout=60)
+        c.worker('w')
+        _, err = p.communicate(timeout=TIMEOUT)
+        assert p.returncode == 0, err[-3000:]
+        assert err.count('compare_smc: flown on ') == 1
+    finally:
+        c.stop()
+        for pid in nodes:   # the killed attempt's nodes, if still there (and still them)
+            if folder and _run_folder([pid]) == folder:
+                try:
+                    os.killpg(pid, signal.SIGKILL)
+                except OSError:
+                    pass
+        if folder:
+            shutil.rmtree(folder, ignore_errors=True)
+    meta, runs = _runs(tmp_path / 'k')
+    bag = os.path.join(meta['bag_root'], 'compare_smc')
+    counts = check_bag(bag)
+    with open(os.path.join(bag, 'run_info.yaml'), encoding='utf-8') as f:
+        steps = yaml.safe_load(f)['steps']
+    assert counts['/clock'] == steps and steps * 1e-3 == pytest.approx(10.0, abs=2e-3)  # dt 1 ms
+    assert runs['compare_smc']['metrics']['duration_s'] == pytest.approx(10.0, abs=2e-3)
+    assert runs['compare_smc']['agreement'] <= 1e-6
 
 
 @pytest.mark.parametrize('extra, first', [

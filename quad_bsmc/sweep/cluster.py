@@ -78,16 +78,21 @@ class LocalCluster:
         return p
 
     def stop(self):
-        """Terminate every process started here (workers first), then wait for them."""
-        for p in reversed(self.procs):
-            if p.poll() is None:
-                p.terminate()
-        for p in self.procs:
-            try:
-                p.wait(timeout=20)
-            except subprocess.TimeoutExpired:
-                p.kill()
-                p.wait()
+        """
+        Terminate every process started here: the workers, waited for, then the scheduler.
+        (Terminated all at once, a worker whose scheduler closed while it was closing hung
+        in its close until it was killed 20 s later: twice in one test module here.)
+        """
+        for group in (self.procs[1:], self.procs[:1]):   # procs[0] is the scheduler
+            for p in group:
+                if p.poll() is None:
+                    p.terminate()
+            for p in group:
+                try:
+                    p.wait(timeout=20)
+                except subprocess.TimeoutExpired:
+                    p.kill()
+                    p.wait()
         for log in self._logs:
             log.close()
 

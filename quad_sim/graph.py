@@ -33,11 +33,10 @@ import time
 
 import yaml
 
-from quad_sim import failsafe
+from quad_sim import failsafe, recording
 from quad_sim.cli import (EXIT_DIVERGED, EXIT_FAIL, EXIT_OK, EXIT_SILENT, EXIT_USAGE,
                           GRAPH_NODES, ready_line, signal_name, STEP0_LINE, UsageError)
-from quad_sim.config import (config_path, ConfigError, dds_env, load_yaml, nest, ParamSpec,
-                             validate)
+from quad_sim.config import ConfigError, dds_env, nest
 
 NODES = GRAPH_NODES
 MODULES = {
@@ -74,76 +73,8 @@ STARTED = {'bag_recorder': ('recording to', RECORDER_START_TIMEOUT),
 # (ros_common.flush_publishers) for acknowledgements, which a killed subscriber never sends
 STOP_TIMEOUT = 15.0
 RECORDER_STOPPING = 'bag_recorder: stopping'  # what bag_recorder prints when it gets a signal
-RECORDING_CONFIG = 'recording.yaml'
 SHM_DIR = '/dev/shm'          # where Fast DDS keeps its shared-memory segments and ports
 SHM_NOTE_PERIOD = 1.0         # [s] wall time between looks at the files each node uses
-RECORDING_SPECS = (
-    ParamSpec('bag.bytes_per_sim_second', 'float', 'bag size per simulated second', 'B/s',
-              1.0, 1e15),
-    ParamSpec('bag.size_margin', 'float', 'factor on the estimated bag size', '-', 1.0, 1e6),
-    ParamSpec('bag.min_free', 'float', 'free space needed besides the bag', 'B', 0.0, 1e18),
-)
-
-
-def recording_figures():
-    """Return the figures of config/recording.yaml (bag size per simulated second [B/s], ...).
-
-    :raises ConfigError: the file is missing or a value is wrong (one line naming it)
-    """
-    from quad_sim.config import flatten
-    path = config_path(RECORDING_CONFIG)
-    return validate(RECORDING_SPECS, flatten(load_yaml(path)), path)
-
-
-def bag_bytes_needed(duration, figures=None):
-    """
-    Return the free space [B] a run of duration [s] simulated needs on the bag's file system:
-    bytes_per_sim_second x duration x size_margin + min_free (config/recording.yaml).
-    """
-    f = figures or recording_figures()
-    return (f['bag.bytes_per_sim_second'] * duration * f['bag.size_margin']
-            + f['bag.min_free'])
-
-
-def _mb(n):
-    return f'{n / 1e6:.1f} MB'
-
-
-def check_bag_folder(folder, duration, statvfs=os.statvfs):
-    """
-    Check, before anything starts, that a bag of duration [s] can be written in folder: create
-    it (and its parents), create and remove a file in it, and compare the free space with
-    bag_bytes_needed().
-
-    :param statvfs: os.statvfs (tests pass a fake)
-    :raises UsageError: one line naming the folder and the problem
-    :raises ConfigError: config/recording.yaml is wrong
-    """
-    try:
-        os.makedirs(folder, exist_ok=True)
-    except OSError as exc:
-        raise UsageError(f'{folder}: cannot create the bag folder: '
-                         f'{exc.strerror or exc}') from None
-    try:
-        fd, probe = tempfile.mkstemp(prefix='.quad_bringup_probe_', dir=folder)
-        os.close(fd)
-        os.remove(probe)
-    except OSError as exc:
-        raise UsageError(f'{folder}: the bag folder is not writable: '
-                         f'{exc.strerror or exc}') from None
-    figures = recording_figures()
-    need = bag_bytes_needed(duration, figures)
-    try:
-        st = statvfs(folder)
-    except OSError as exc:
-        raise UsageError(f'{folder}: cannot read the free space: {exc.strerror}') from None
-    free = st.f_bavail * st.f_frsize
-    if free < need:
-        raise UsageError(
-            f'{folder}: not enough free space for the bag: {_mb(free)} free, {_mb(need)} '
-            f'needed ({duration:g} s x {figures["bag.bytes_per_sim_second"] / 1e3:g} kB per '
-            f'simulated second x {figures["bag.size_margin"]:g} + {_mb(figures["bag.min_free"])}'
-            f', {config_path(RECORDING_CONFIG)})')
 
 
 def _shm_files(pid):
@@ -256,16 +187,18 @@ def command_label(argv):
 class Graph:
     """The four processes, started and stopped together."""
 
-    def __init__(self, params_path, env, quiet, commands=None, keep_fds=()):
+    def __init__(self, params_path, env, quiet, commands=None, keep_fds=(), nice=None):
         """
         Prepare (nothing starts yet).
 
         :param commands: node name -> the argv of a user's command started in its place
         :param keep_fds: file descriptors every node inherits (a ROS domain's lock,
             quad_sim.domains: held as long as a node lives)
+        :param nice: node name -> nice increment of its process (config/recording.yaml)
         """
         self.params_path = params_path
         self.keep_fds = tuple(keep_fds)
+        self.nice = dict(nice or {})
         self.env = env
         self.quiet = quiet
         self.commands = dict(commands or {})
@@ -288,6 +221,8 @@ class Graph:
         p = subprocess.Popen(cmd, env=self.env, stdout=subprocess.PIPE,
                              stderr=subprocess.STDOUT, start_new_session=True, text=True,
                              bufsize=1, pass_fds=self.keep_fds)
+        if self.nice.get(name):
+            recording.lower_priority(p.pid, self.nice[name])
         self.procs[name] = p
         th = threading.Thread(target=self._pump, args=(name, p), daemon=True)
         th.start()
@@ -529,7 +464,8 @@ def run_graph(run, node_params, bag_path, domain_id=None, quiet=False, commands=
     parent = os.path.dirname(os.path.abspath(bag_path))
     params_path = os.path.join(parent, f'.{os.path.basename(bag_path)}.params.yaml')
     try:
-        check_bag_folder(parent, run['duration'])
+        recording.check_bag_folder(parent, run['duration'])
+        nice = recording.realtime_nice(node_params)
         node_params = dict(node_params, plant_sim=dict(
             {'match_timeout': READY_TIMEOUT}, **node_params['plant_sim']))
         write_params(params_path, node_params, bag_path, shared)
@@ -537,7 +473,8 @@ def run_graph(run, node_params, bag_path, domain_id=None, quiet=False, commands=
         return EXIT_USAGE, str(exc), info
     except OSError as exc:
         return EXIT_USAGE, f'{params_path}: cannot write: {exc.strerror or exc}', info
-    graph = Graph(params_path, node_env(domain_id, localhost), quiet, commands, keep_fds)
+    graph = Graph(params_path, node_env(domain_id, localhost), quiet, commands, keep_fds,
+                  nice)
     stopping = {'sig': None}
 
     def on_signal(signum, frame):

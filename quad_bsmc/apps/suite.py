@@ -118,11 +118,11 @@ def connect(address, mode, items, duration, bag_root):
     here on, Ctrl-C raises KeyboardInterrupt however the process was started.
 
     :raises EngineError: the scheduler, a worker (one line)
-    :raises UsageError: the bag folder (quad_sim.graph.check_bag_folder)
+    :raises UsageError: the bag folder (quad_sim.recording.check_bag_folder)
     """
     from quad_bsmc.suite import remote
     from quad_bsmc.sweep.engine import DaskEngine
-    from quad_sim.graph import check_bag_folder
+    from quad_sim.recording import check_bag_folder
     interruptible()
     eng = DaskEngine(address)
     try:

@@ -187,18 +187,16 @@ def command_label(argv):
 class Graph:
     """The four processes, started and stopped together."""
 
-    def __init__(self, params_path, env, quiet, commands=None, keep_fds=(), nice=None):
+    def __init__(self, params_path, env, quiet, commands=None, keep_fds=()):
         """
         Prepare (nothing starts yet).
 
         :param commands: node name -> the argv of a user's command started in its place
         :param keep_fds: file descriptors every node inherits (a ROS domain's lock,
             quad_sim.domains: held as long as a node lives)
-        :param nice: node name -> nice increment of its process (config/recording.yaml)
         """
         self.params_path = params_path
         self.keep_fds = tuple(keep_fds)
-        self.nice = dict(nice or {})
         self.env = env
         self.quiet = quiet
         self.commands = dict(commands or {})
@@ -221,8 +219,6 @@ class Graph:
         p = subprocess.Popen(cmd, env=self.env, stdout=subprocess.PIPE,
                              stderr=subprocess.STDOUT, start_new_session=True, text=True,
                              bufsize=1, pass_fds=self.keep_fds)
-        if self.nice.get(name):
-            recording.lower_priority(p.pid, self.nice[name])
         self.procs[name] = p
         th = threading.Thread(target=self._pump, args=(name, p), daemon=True)
         th.start()
@@ -465,7 +461,6 @@ def run_graph(run, node_params, bag_path, domain_id=None, quiet=False, commands=
     params_path = os.path.join(parent, f'.{os.path.basename(bag_path)}.params.yaml')
     try:
         recording.check_bag_folder(parent, run['duration'])
-        nice = recording.realtime_nice(node_params)
         node_params = dict(node_params, plant_sim=dict(
             {'match_timeout': READY_TIMEOUT}, **node_params['plant_sim']))
         write_params(params_path, node_params, bag_path, shared)
@@ -473,8 +468,7 @@ def run_graph(run, node_params, bag_path, domain_id=None, quiet=False, commands=
         return EXIT_USAGE, str(exc), info
     except OSError as exc:
         return EXIT_USAGE, f'{params_path}: cannot write: {exc.strerror or exc}', info
-    graph = Graph(params_path, node_env(domain_id, localhost), quiet, commands, keep_fds,
-                  nice)
+    graph = Graph(params_path, node_env(domain_id, localhost), quiet, commands, keep_fds)
     stopping = {'sig': None}
 
     def on_signal(signum, frame):

@@ -826,35 +826,6 @@ def test_free_space_check_counts_the_expected_bag(tmp_path):
     assert os.listdir(tmp_path) == []  # the probe file is gone
 
 
-def test_realtime_recorder_yields_the_cpu_to_the_loop(tmp_path):
-    """In real time the recorder's process runs realtime.recorder_nice (config/recording.yaml)
-    above the supervisor's niceness, and so does its autogroup, set as it starts; no other
-    node's changes; in lockstep no niceness changes at all."""
-    inc = recording.recording_figures()['realtime.recorder_nice']
-    assert 1 <= inc <= 19
-    assert recording.realtime_nice({'plant_sim': {'lockstep': True}}) == {}
-    assert recording.realtime_nice({'plant_sim': {'lockstep': False}}) == {'bag_recorder': inc}
-    base = os.getpriority(os.PRIO_PROCESS, 0)
-    sleeper = [sys.executable, '-c', 'import time; time.sleep(30)']
-    g = graph.Graph(str(tmp_path / 'p.yaml'), dict(os.environ), True,
-                    commands={'bag_recorder': sleeper, 'plant_sim': sleeper},
-                    nice={'bag_recorder': inc})
-    try:
-        rec, plant = g.start('bag_recorder'), g.start('plant_sim')
-        assert os.getpriority(os.PRIO_PROCESS, rec.pid) == min(19, base + inc)
-        assert os.getpriority(os.PRIO_PROCESS, plant.pid) == base
-        group = recording.AUTOGROUP.format(pid=rec.pid)
-        if os.path.exists(group):   # each node is a session, so an autogroup, of its own
-            with open(group, encoding='ascii') as f:
-                assert f.read().split()[-2:] == ['nice', str(inc)]
-            with open(recording.AUTOGROUP.format(pid=plant.pid), encoding='ascii') as f:
-                assert f.read().split()[-2:] == ['nice', '0']
-    finally:
-        for p in g.procs.values():
-            p.kill()
-            p.wait()
-
-
 def test_too_little_free_space_exits_2_before_starting(tmp_path):
     """Given a bag size figure that no disk can hold (a copy of config/ with
     bytes_per_sim_second raised), quad_bringup says there is not enough free space and exits

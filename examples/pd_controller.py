@@ -12,6 +12,8 @@ starts it in place of bsmc_controller (README, "Your own controller"). What the 
   header.stamp + time_from_start; its translation [m; ENU], rotation (yaw only), velocity
   [m/s] and acceleration [m/s^2]); both reliable, `reference` transient-local (its chunks are
   latched: a late subscriber gets them), `odom` keep-all and volatile;
+* answer a state only once its reference point has come (on a busy machine a chunk can come
+  after the state it covers; waiting keeps a lockstep run the same however busy the machine);
 * answer every odom with one `rotor_cmd` (sensor_msgs/JointState: name rotor_1..rotor_4,
   velocity [rad/s] in [0, omega_max]) stamped with that odom's header.stamp: in lockstep the
   plant integrates a step only once the command with its stamp arrives (another stamp is
@@ -99,7 +101,7 @@ class PdController(Node):
                                  "--controller-cmd gives the run's vehicle to every node)"
                                  ) from None
         self.points = {}     # [ns] -> (position, velocity, acceleration (3,), yaw [rad])
-        self.last = None     # the reference point used last (held if one is missing)
+        self.waiting = None  # the newest odom not answered yet: its reference point is to come
         self.pub = self.create_publisher(JointState, 'rotor_cmd', ODOM_QOS)
         self.create_subscription(MultiDOFJointTrajectory, 'reference', self.on_reference,
                                  REFERENCE_QOS)
@@ -118,19 +120,33 @@ class PdController(Node):
                 np.array([tr.translation.x, tr.translation.y, tr.translation.z]),
                 np.array([vel.x, vel.y, vel.z]) if vel else np.zeros(3),
                 np.array([acc.x, acc.y, acc.z]) if acc else np.zeros(3), yaw)
+        if self.waiting is not None:
+            self.answer()
 
     def on_odom(self, msg):
-        """Answer the state with rotor speeds stamped with its stamp."""
+        """Take the state; answer it now if its reference point is here, else once it is."""
+        self.waiting = msg   # an older state still unanswered is of no use any more
+        self.answer()
+
+    def answer(self):
+        """
+        Answer the waiting state with rotor speeds stamped with its stamp, if its reference
+        point has arrived. The generator publishes the chunks ahead of the plant, but on a busy
+        machine a chunk can come after the state it covers: waiting for it (in lockstep the
+        plant waits for this answer) keeps the run the same however busy the machine is;
+        guessing (holding the last point) flew another run then.
+        """
+        msg = self.waiting
         t = stamp_ns(msg.header.stamp)
+        ref = self.points.pop(t, None)
+        if ref is None:
+            return
+        self.waiting = None
         pos = np.array([msg.pose.pose.position.x, msg.pose.pose.position.y,
                         msg.pose.pose.position.z])
         roll, pitch, yaw, r = euler_of(msg.pose.pose.orientation)
         lin, ang = msg.twist.twist.linear, msg.twist.twist.angular
         vel = r @ np.array([lin.x, lin.y, lin.z])        # body FLU -> world ENU
-        ref = self.points.pop(t, None)
-        if ref is None:   # no point for this step (yet): hold the last, or hover here
-            ref = self.last or (pos, np.zeros(3), np.zeros(3), yaw)
-        self.last = ref
         if len(self.points) > 4000:   # forget the points of steps gone by
             self.points = {k: p for k, p in self.points.items() if k > t}
         w = self.control(pos, vel, (roll, pitch, yaw), (ang.x, ang.y, ang.z), ref)

@@ -45,3 +45,17 @@ def _bag_contract_of_fixtures(tmp_path_factory):
     for bag in bag_dirs(tmp_path_factory.getbasetemp()):
         if bag not in _SEEN:
             check_bag(bag)
+
+
+@pytest.fixture(scope='module')
+def cluster(tmp_path_factory):
+    """A Dask cluster of real processes on 127.0.0.1 for one test module
+    (quad_bsmc.sweep.cluster.LocalCluster): a scheduler and two workers, w1 and w2."""
+    from quad_bsmc.sweep.cluster import LocalCluster
+    c = LocalCluster(str(tmp_path_factory.mktemp('dask')))
+    try:
+        c.worker('w1')
+        c.worker('w2')
+        yield c
+    finally:
+        c.stop()

@@ -24,17 +24,6 @@ TIMEOUT = 60.0   # [s] for a sweep to get going or a killed worker to be gone
 pytestmark = pytest.mark.skipif(not os.path.exists(DASK), reason='dask is not installed')
 
 
-@pytest.fixture(scope='module')
-def cluster(tmp_path_factory):
-    c = LocalCluster(str(tmp_path_factory.mktemp('dask')))
-    try:
-        c.worker('w1')
-        c.worker('w2')
-        yield c
-    finally:
-        c.stop()
-
-
 def _rows(path):
     return {grid.row_key(r): r for r in store.load(str(path))}
 

@@ -32,17 +32,6 @@ def _bringup(args, timeout=TIMEOUT):
                           env=dict(os.environ))
 
 
-@pytest.fixture(scope='module')
-def cluster(tmp_path_factory):
-    c = LocalCluster(str(tmp_path_factory.mktemp('dask')))
-    try:
-        c.worker('w1')
-        c.worker('w2')
-        yield c
-    finally:
-        c.stop()
-
-
 def _runs(out):
     doc = json.loads((out / 'results.json').read_text())
     return doc['meta'], {r['label']: r for r in doc['runs']}

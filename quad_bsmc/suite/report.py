@@ -72,8 +72,9 @@ def _intro(results, meta):
          '`docs/MODEL.md` (the paper\'s Tables 1, 2 and 4 and its equations are not '
          'available); nothing was tuned to match the paper.\n',
          f'Produced by `{meta["command"]}` ({meta["mode"]}, suite `{meta["suite"]}`, '
-         f'{meta["date"]}, code {meta["git"]}): {len(results)} runs, flown in '
-         f'{meta["runs_wall_s"]:.1f} s wall ({meta["wall_s"]:.1f} s with the figures). Every '
+         f'{meta["date"]}, code {meta["git"]}): {len(results)} runs, whose own wall times add '
+         f'up to {meta["runs_wall_s"]:.1f} s (runs that fly side by side on the cores count '
+         f'each); the command took {meta["wall_s"]:.1f} s, figures included. Every '
          'number below is in `results.json` beside this file.\n']
     if meta['duration_override']:
         L.append(f'**Every run was shortened to {meta["duration_override"]:g} s** (their own '

@@ -146,11 +146,14 @@ def test_a_worker_killed_while_it_flies_loses_nothing(tmp_path):
                              stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
         wait_for(lambda: _run_folder(_children(victim.pid)) or p.poll() is not None,
                  'the run started on the victim', TIMEOUT)
-        nodes = _children(victim.pid)
-        folder = _run_folder(nodes)
+        folder = _run_folder(_children(victim.pid))
         wait_for(lambda: _bag_bytes(folder) > 200e3 or p.poll() is not None,
                  'the bag growing on the victim', TIMEOUT)
         assert p.poll() is None, p.communicate()
+        # every node flies by now: taken when the run had started, the list missed the
+        # controller and the trajectory generator, which outlived the test (found alive
+        # 55 min after two proof runs)
+        nodes = _children(victim.pid)
         victim.send_signal(signal.SIGKILL)
         victim.wait(timeout=60)
         c.worker('w')

@@ -136,7 +136,7 @@ def test_a_worker_killed_while_it_flies_loses_nothing(tmp_path):
     import signal
     import yaml
     c = LocalCluster(str(tmp_path))
-    nodes, folder = [], None
+    nodes, folder, victim = [], None, None
     try:
         victim = c.worker('victim')
         p = subprocess.Popen([sys.executable, '-P', '-m', 'quad_bsmc.apps.bringup', '--suite',
@@ -161,6 +161,8 @@ def test_a_worker_killed_while_it_flies_loses_nothing(tmp_path):
         assert p.returncode == 0, err[-3000:]
         assert err.count('compare_smc: flown on ') == 1
     finally:
+        if victim is not None and victim.poll() is None:
+            nodes = _children(victim.pid)   # failed before the SIGKILL: its nodes now
         c.stop()
         for pid in nodes:   # the killed attempt's nodes, if still there (and still them)
             if folder and _run_folder([pid]) == folder:

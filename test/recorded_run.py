@@ -3,7 +3,7 @@ One short run through the four-process graph, recorded once per test session.
 
 Test modules that need a real bag (replay, analysis) share it through recorded_run(), so the
 graph is flown only once however many of them run. Beside it, the small ROS helpers the
-node tests share: fresh_domain(), stop(), served_node().
+node tests share: fresh_domain(), stop(), served_node(), quad_param_process().
 """
 
 import os
@@ -62,7 +62,7 @@ def served_node(make_node, target, client_name):
     import rclpy
     from rclpy.executors import SingleThreadedExecutor
 
-    from quad_sim.apps import param as param_cli
+    from quad_sim import param_services as param_cli
     ctx = rclpy.Context()
     rclpy.init(context=ctx, domain_id=fresh_domain())
     node = make_node(context=ctx)
@@ -77,3 +77,24 @@ def served_node(make_node, target, client_name):
     me.destroy_node()
     node.destroy_node()
     rclpy.shutdown(context=ctx)
+
+
+# quad_param in a process that reports, as its last line on stderr, whether it loaded rclpy
+# (through a graph's parameter relay it must not: it starts no DDS participant)
+_REPORT_RCLPY = ('import sys\n'
+                 'from quad_sim.apps import param\n'
+                 'rc = param.main(sys.argv[1:])\n'
+                 'sys.stdout.flush()\n'
+                 'print("rclpy loaded" if "rclpy" in sys.modules else "no rclpy", '
+                 'file=sys.stderr)\n'
+                 'sys.exit(rc)\n')
+
+
+def quad_param_process(*argv, cwd=None, env=None):
+    """Run quad_param argv in a process of its own; return (exit code, stdout, the stderr
+    lines but the last, 'rclpy loaded' or 'no rclpy')."""
+    res = subprocess.run([sys.executable, '-c', _REPORT_RCLPY, *argv], capture_output=True,
+                         text=True, timeout=120, env=dict(os.environ if env is None else env),
+                         cwd=cwd)
+    lines = res.stderr.strip().splitlines()
+    return res.returncode, res.stdout, lines[:-1], lines[-1] if lines else ''

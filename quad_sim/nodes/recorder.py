@@ -31,6 +31,7 @@ from quad_sim.bag import BagError, BagWriter, qos_profile_yaml
 from quad_sim.cli import EXIT_FAIL, EXIT_USAGE, signal_name
 from quad_sim.config import ConfigError, validate
 from quad_sim.log_time import LogClock
+from quad_sim.param_relay import ParamRelay, RelayBusy
 from quad_sim.nodes.recorder_spec import (CLOCK, LOG_TIME, NODE_NAME, REC_DEFAULTS, REC_SPECS,
                                           RECEIPT, RECORDED, STATE_STAMP)
 from quad_sim.readiness import Announcer
@@ -69,6 +70,7 @@ class RecorderNode(Node):
         self.received = 0
         self.write_error = None  # BagError of a failed disk write; the recorder then stops
         self.stop = None         # StopFlag, set by main()
+        self.relay = None        # quad_sim.param_relay.ParamRelay, started by main()
         self.last_rx_wall = time.monotonic()
         self.subs = []
         for name, mtype, qos, rule in TOPICS:
@@ -194,6 +196,11 @@ def _state_stamp_ns(data):
 def _make_node(stop):
     node = RecorderNode()
     node.stop = stop
+    try:
+        node.relay = ParamRelay(node.context)   # quad_param's calls, without a new participant
+    except RelayBusy as exc:
+        node.relay = None
+        print(f'bag_recorder: {exc}; quad_param calls go through it', flush=True)
     return node
 
 
@@ -212,6 +219,8 @@ def _run(node, executor, stop):
 
 def _finish(node, code):
     """Close the bag; report what it holds (exit 1 if a write failed or closing did)."""
+    if node.relay is not None:
+        node.relay.close()
     if node.write_error is not None:
         try:
             node.writer.close()  # releases the file; it stays unfinished

@@ -179,3 +179,38 @@ def test_graph_with_noise_delay_and_lag_equals_in_process(tmp_path):
     with Reader(bag) as reader:
         counts = {c.topic: c.msgcount for c in reader.connections}
     assert counts['/ground_truth'] == counts['/odom'] == int(round(dur / 0.001))
+
+
+def test_quad_param_during_a_flight_goes_through_the_recorders_relay(tmp_path):
+    """Given a lockstep flight under way, when quad_param sets a gain, then bag_recorder's
+    parameter relay makes the call (quad_param loads no rclpy: no participant joins the
+    running graph), the controller takes the value and the bag holds the change."""
+    from quad_bsmc.analysis import load_run
+    from recorded_run import quad_param_process
+    dom = domains.take()
+    env = dict(os.environ, ROS_DOMAIN_ID=str(dom))
+    cmd = [sys.executable, '-m', 'quad_bsmc.apps.bringup', '--scenario', 'circle', '--duration',
+           '10', '--bag-dir', str(tmp_path), '--bag-name', 'run', '--domain-id', str(dom)]
+    p = subprocess.Popen(cmd, env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
+                         text=True)
+    seen = []
+    try:
+        for line in p.stdout:
+            seen.append(line)
+            if 'step 0 now' in line:
+                break
+        assert 'step 0 now' in seen[-1], ''.join(seen[-20:])
+        rc, out, err, ros = quad_param_process('set', 'bsmc_controller', 'bsmc.z.k1', '4.5',
+                                               env=env)
+        rest = p.stdout.read()
+        code = p.wait(timeout=300)
+    finally:
+        if p.poll() is None:
+            p.kill()
+            p.wait()
+        p.stdout.close()
+    assert (rc, out, ros) == (0, 'set bsmc.z.k1 = 4.5\n', 'no rclpy'), err
+    assert code == 0, rest[-3000:]
+    changes = [(node, name, value) for _, node, name, value in
+               load_run(str(tmp_path / 'run')).param_events]
+    assert ('/bsmc_controller', 'bsmc.z.k1', 4.5) in changes, changes

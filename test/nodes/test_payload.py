@@ -16,7 +16,7 @@ from quad_bsmc import batch, closed_loop
 from quad_bsmc import control_core as cc
 from quad_bsmc.controllers import default_params, gain_array
 from quad_sim import model as qm
-from quad_sim.apps import param as param_cli
+from quad_sim import param_services as param_cli
 from quad_sim.config import ConfigError, defaults, PLANT_SPECS, VEHICLE_SPECS
 from quad_sim.scenarios import get_scenario, load_scenarios
 

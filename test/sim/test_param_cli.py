@@ -19,10 +19,11 @@ from hypothesis import given, HealthCheck, settings
 from hypothesis import strategies as st
 from rclpy.executors import SingleThreadedExecutor
 
-from quad_sim.apps import param as param_cli
+from quad_sim import param_services as param_cli
+from quad_sim.apps import param as param_app
 from quad_bsmc.nodes.controller import ControllerNode
 from quad_bsmc.controllers import CONTROLLER_SPECS, default_params
-from recorded_run import fresh_domain, served_node, stop
+from recorded_run import fresh_domain, quad_param_process, served_node, stop
 
 FLOAT_SPECS = [s for s in CONTROLLER_SPECS if s.kind == 'float']
 STR_SPECS = [s for s in CONTROLLER_SPECS if s.kind == 'str']
@@ -182,11 +183,11 @@ def test_values_read_like_the_config_files():
         assert repr(param_cli.parse_value(text)) == want, text
     assert param_cli.parse_value('info') == 'info' and param_cli.parse_value('-x') == '-x'
     for word in ('-0.5', '-1e-3', '-inf', '-.inf', '-nan', '-2', '-.5', '-1.5E+3'):
-        args = param_cli.parse_args(['set', 'bsmc_controller', 'bsmc.z.k1', word,
+        args = param_app.parse_args(['set', 'bsmc_controller', 'bsmc.z.k1', word,
                                      '--timeout', '2'])
         assert (args.value, args.timeout) == (word, 2.0)
     with pytest.raises(SystemExit):          # an unknown option is still one
-        param_cli.parse_args(['set', 'bsmc_controller', 'bsmc.z.k1', '-x'])
+        param_app.parse_args(['set', 'bsmc_controller', 'bsmc.z.k1', '-x'])
 
 
 # --------------------------------------------------------------------------- live process
@@ -232,7 +233,7 @@ def _cli(*argv):
     out, err = io.StringIO(), io.StringIO()
     with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
         try:
-            rc = param_cli.main(list(argv))
+            rc = param_app.main(list(argv))
         except SystemExit as exc:
             rc = exc.code
     return rc, out.getvalue(), err.getvalue()
@@ -395,3 +396,113 @@ def test_executable_help_and_rejection_exit_codes(live):
                          capture_output=True, text=True, timeout=60)
     assert res.returncode == 2 and len(res.stderr.strip().splitlines()) == 1
     assert time.monotonic() - t0 < 60
+
+
+# --------------------------------------------------------------------------- the relay
+@pytest.fixture(scope='module')
+def relay(live):
+    """A parameter relay for the session's ROS domain, in a private context of this process
+    (as bag_recorder serves it in a graph), beside the live bsmc_controller."""
+    from quad_sim.param_relay import ParamRelay
+    ctx = rclpy.Context()
+    rclpy.init(context=ctx)
+    r = ParamRelay(ctx)
+    yield r
+    r.close()
+    rclpy.shutdown(context=ctx)
+
+
+def test_relay_sets_without_ros_in_the_caller(live, relay):
+    """With a relay serving the domain, quad_param set and get go through it: the caller loads
+    no rclpy (it starts no DDS participant beside the running graph), the node's value
+    changes, and the output is the direct call's; --direct makes the calls itself."""
+    served = relay.served
+    try:
+        rc, out, err, ros = quad_param_process('set', 'bsmc_controller', 'bsmc.z.k1', '4.5')
+        assert (rc, out, err, ros) == (0, 'set bsmc.z.k1 = 4.5\n', [], 'no rclpy')
+        assert _get(live, 'bsmc.z.k1') == 4.5
+        rc, out, err, ros = quad_param_process('get', 'bsmc_controller', 'bsmc.z.k1')
+        assert (rc, out, ros) == (0, '4.5\n', 'no rclpy')
+        assert relay.served == served + 2
+        rc, out, err, ros = quad_param_process('set', 'bsmc_controller', 'bsmc.z.k1', '4.25',
+                                         '--direct')
+        assert (rc, out, ros) == (0, 'set bsmc.z.k1 = 4.25\n', 'rclpy loaded'), err
+        assert relay.served == served + 2 and _get(live, 'bsmc.z.k1') == 4.25
+    finally:
+        _cli('set', 'bsmc_controller', 'bsmc.z.k1', repr(default_params()['bsmc.z.k1']),
+             '--direct')
+
+
+@pytest.mark.parametrize('argv, text', [
+    (('set', 'bsmc_controller', 'bsmc.z.k2', '-1'), 'out of range'),
+    (('set', 'bsmc_controller', 'bsmc.z.k2', 'nan'), 'bsmc.z.k2: must be finite, got nan'),
+    (('set', 'bsmc_controller', 'plant.dt', '0.002'), 'read-only'),
+    (('set', 'bsmc_controller', 'bsmc.z.kk', '1.0'),
+     "no parameter 'bsmc.z.kk' (did you mean 'bsmc.z.k2'?)"),
+    (('get', '/nope', 'x', '--timeout', '2'),
+     'node /nope not found within the discovery timeout of 2 s'),
+])
+def test_relay_reports_bad_input_as_the_direct_call_does(live, relay, argv, text):
+    """Through the relay, bad input exits 2 with the same one line, and nothing changes."""
+    before = _all(live)
+    served = relay.served
+    rc, out, err, ros = quad_param_process(*argv)
+    assert (rc, ros, relay.served) == (2, 'no rclpy', served + 1)
+    assert len(err) == 1 and err[0].startswith('quad_param: ') and text in err[0], err
+    assert _all(live) == before
+
+
+def test_relay_dump_and_load_use_the_callers_folder(live, relay, tmp_path):
+    """dump -o and load take paths relative to the caller's working folder, not the
+    relay's."""
+    rc, out, err, ros = quad_param_process('dump', 'bsmc_controller', '-o', 'gains.yaml',
+                                     cwd=tmp_path)
+    assert (rc, ros) == (0, 'no rclpy'), err
+    doc = yaml.safe_load((tmp_path / 'gains.yaml').read_text())
+    assert doc['/bsmc_controller']['ros__parameters']['bsmc']['z']['c1'] == _get(live,
+                                                                              'bsmc.z.c1')
+    rc, out, err, ros = quad_param_process('load', 'bsmc_controller', 'gains.yaml', cwd=tmp_path)
+    assert (rc, ros) == (0, 'no rclpy') and 'parameters on /bsmc_controller' in out, err
+
+
+def test_relay_survives_bad_callers_and_turns_strangers_away(live, relay):
+    """A caller that sends garbage or hangs up gets dropped and the relay serves the next;
+    a caller of another protocol or other discovery settings is turned away (it then makes
+    the calls itself); a second relay for the same domain is refused while the first
+    lives."""
+    import json
+    import socket
+    from quad_sim import param_relay
+    for junk in (b'not json\n', b'{"protocol": 1', b''):
+        s = socket.socket(socket.AF_UNIX, socket.SOCK_STREAM)
+        s.connect(param_relay.address())
+        s.sendall(junk)
+        s.close()
+    s = socket.socket(socket.AF_UNIX, socket.SOCK_STREAM)
+    s.connect(param_relay.address())
+    s.sendall(json.dumps({'protocol': 99}).encode() + b'\n')
+    assert json.loads(param_relay._read_line(s)) == {'refused': 'protocol 1 expected'}
+    s.close()
+    env = {k: os.environ.get(k, '') for k in param_relay.DISCOVERY_ENV}
+    assert relay.handle({'protocol': 1, 'env': dict(env, ROS_STATIC_PEERS='10.0.0.1')}) == {
+        'refused': 'discovery settings differ'}
+    answer = relay.handle({'protocol': 1, 'env': env, 'command': 'frob', 'node': 'x',
+                           'timeout': 1.0, 'elapsed': 0.0})
+    assert answer['code'] == 2 and 'frob' in answer['error']
+    with pytest.raises(param_relay.RelayBusy, match='another parameter relay serves'):
+        param_relay.ParamRelay(None)
+    rc, out, err, ros = quad_param_process('get', 'bsmc_controller', 'law')
+    assert (rc, out, ros) == (0, _get(live, 'law') + '\n', 'no rclpy'), err
+
+
+def test_without_a_relay_quad_param_makes_the_calls_itself():
+    """In a domain no relay serves, quad_param starts a node of its own."""
+    import socket
+    from quad_sim import param_relay
+    dom = fresh_domain()
+    with socket.socket(socket.AF_UNIX, socket.SOCK_STREAM) as s:
+        with pytest.raises(ConnectionRefusedError):
+            s.connect(param_relay.address(dom))
+    rc, out, err, ros = quad_param_process('get', '/nobody', 'x', '--timeout', '1',
+                                           env=dict(os.environ, ROS_DOMAIN_ID=str(dom)))
+    assert (rc, ros) == (2, 'rclpy loaded')

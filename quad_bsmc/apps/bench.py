@@ -22,7 +22,8 @@ command prints as they come and from plant_sim's log stamps), each as a share of
 against the floor of one node process (python started, rclpy imported and initialised, a node
 created and destroyed) measured in the same run; (5) retuning in real time
 (quad_bsmc.apps.bench_retune): the stale commands and failsafe changes of a 30 s real-time
-circle without and with ten `quad_param set` calls during the flight; (6) every node's
+circle without and with ten `quad_param set` calls during the flight, through the graph's
+parameter relay and with --direct (each call a DDS participant of its own); (6) every node's
 `--help` as a process (target: under 2 s), against a bare interpreter started in the same run
 (`python -c pass`).
 
@@ -309,11 +310,11 @@ def startstop_part(domain_id):
 
 
 def retune_part(domain_id, duration=30.0, calls=10):
-    """Fly the real-time circle without and with quad_param calls; print both; return the
-    exit code."""
-    for n in (0, calls):
+    """Fly the real-time circle without quad_param calls, with calls through the relay and
+    with --direct calls; print the three; return the exit code."""
+    for n, direct in ((0, False), (calls, False), (calls, True)):
         try:
-            res = retune_run(duration, n, domain_id)
+            res = retune_run(duration, n, domain_id, direct=direct)
         except (RuntimeError, subprocess.SubprocessError) as exc:
             print(f'retune: failed: {exc}', file=sys.stderr)
             return 1

@@ -4,12 +4,15 @@ Retuning in real time (issue 14, item 4): a real-time circle through the graph w
 
     python -m quad_bsmc.apps.bench_retune                  # 30 s, 10 calls
     python -m quad_bsmc.apps.bench_retune --calls 0        # the same flight without them
+    python -m quad_bsmc.apps.bench_retune --direct         # each call with a node of its own
     python -m quad_bsmc.apps.bench --part retune           # both, as make bench runs them
 
 quad_bringup --scenario circle --realtime flies on its own ROS_DOMAIN_ID; once plant_sim says
 step 0, --calls `quad_param set bsmc_controller bsmc.z.k1 V` run one after the other, spread
 over the first 80 % of the flight, each started no later than that (V alternates between the
-default and 1 % above it, so the flight stays the circle). Printed: the stale commands and the
+default and 1 % above it, so the flight stays the circle). They go through bag_recorder's
+parameter relay (quad_sim.param_relay), as a user's would; with --direct each call starts a
+DDS participant of its own, as every call did before the relay. Printed: the stale commands and the
 failsafe changes from the run's run_info.yaml, the plant's largest lateness of a step
 decision, the calls made and how many failed, and each call's wall time.
 Nothing is asserted: on a loaded machine a real-time plant may fall behind without any call.
@@ -42,10 +45,12 @@ def _lines(stream, out, step0):
             step0.set()
 
 
-def retune_run(duration, calls, domain_id, timeout=600.0):
+def retune_run(duration, calls, domain_id, timeout=600.0, direct=False):
     """
     Fly the real-time circle with calls quad_param sets; return {'stale_commands',
     'failsafe_events', 'max_lateness' [s], 'call_s': [wall s of each call], 'exit'}.
+
+    :param direct: the calls make their own node (quad_param --direct), not the relay's
 
     :raises RuntimeError: quad_bringup did not start the flight or left no run_info.yaml
     """
@@ -77,7 +82,8 @@ def retune_run(duration, calls, domain_id, timeout=600.0):
                 value = k1 * (1.01 if i % 2 == 0 else 1.0)
                 c0 = time.monotonic()
                 res = subprocess.run([os.path.join(bindir, 'quad_param'), 'set',
-                                      'bsmc_controller', GAIN, repr(value)], env=env,
+                                      'bsmc_controller', GAIN, repr(value),
+                                      *(['--direct'] if direct else [])], env=env,
                                      stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL,
                                      check=False, timeout=60)
                 calls_s.append(time.monotonic() - c0)
@@ -101,13 +107,14 @@ def retune_run(duration, calls, domain_id, timeout=600.0):
             'failsafe_events': info.get('failsafe_events'),
             'max_lateness': late[-1] if late else None, 'call_s': calls_s, 'failed': failed,
             'exit': rc,
-            'tail': [] if rc == 0 else out[-5:], 'output': out}
+            'tail': [] if rc == 0 else out[-5:], 'output': out, 'direct': direct}
 
 
 def print_retune(res, duration, calls):
     """Print one retune_run result."""
     late = res['max_lateness']
-    print(f'real-time circle {duration:g} s, {calls} quad_param set calls: '
+    how = ' --direct' if res.get('direct') and calls else ''
+    print(f'real-time circle {duration:g} s, {calls} quad_param set{how} calls: '
           f'{failsafe_text(res)}; max lateness '
           f'{"-" if late is None else f"{late:.4f} s"}; exit {res["exit"]}')
     for line in res['tail']:
@@ -124,6 +131,8 @@ def main(argv=None):
                                  description=__doc__.split('\n\n')[0].strip())
     ap.add_argument('--duration', type=float, default=30.0, help='simulated [s] (default 30)')
     ap.add_argument('--calls', type=int, default=10, help='quad_param set calls (default 10)')
+    ap.add_argument('--direct', action='store_true',
+                    help='each call with a node of its own (quad_param --direct)')
     ap.add_argument('--log', metavar='FILE', help="write quad_bringup's output into FILE")
     ap.add_argument('--domain-id', type=int, default=100 + os.getpid() % 100,
                     help='ROS_DOMAIN_ID of the run (default 100 + pid %% 100)')
@@ -131,7 +140,7 @@ def main(argv=None):
     if not 0 <= args.domain_id <= 232 or args.duration <= 0 or args.calls < 0:
         ap.error('need 0 <= --domain-id <= 232, --duration > 0 and --calls >= 0')
     try:
-        res = retune_run(args.duration, args.calls, args.domain_id)
+        res = retune_run(args.duration, args.calls, args.domain_id, direct=args.direct)
     except (RuntimeError, subprocess.SubprocessError) as exc:
         print(f'retune: failed: {exc}', file=sys.stderr)
         return 1

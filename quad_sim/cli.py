@@ -19,6 +19,10 @@ class UsageError(Exception):
     """Bad input: str() is the one line to print; exit 2."""
 
 
+class ServiceError(Exception):
+    """A node was found but a service call to it did not complete; exit 1."""
+
+
 def closest(name, known):
     """Return the known name closest to name (difflib, ratio >= 0.6), or None."""
     import difflib

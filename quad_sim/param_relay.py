@@ -5,7 +5,8 @@ already in the domain, so that retuning a running graph adds none.
 bag_recorder serves it (ParamRelay) on a local socket named after the user and the ROS
 domain; quad_param asks it (ask) before it would start ROS itself, and the relay runs the same
 command (quad_sim.param_services) on the same parameter services, from a node of its own in
-the recorder's context. A node of one's own with parameter services (a --controller-cmd) is
+the recorder's context. A caller imports no more than this module (no rclpy, no yaml: the
+relay's side imports quad_sim.param_services where it serves). A node of one's own with parameter services (a --controller-cmd) is
 served too: the relay is a client of the services, not a part of the nodes.
 
 Why, measured (2026-12-24, README Benchmarks, a real-time 30 s circle with ten quad_param set
@@ -32,8 +33,7 @@ import threading
 import time
 import types
 
-from quad_sim.cli import EXIT_FAIL, EXIT_USAGE, UsageError
-from quad_sim.param_services import COMMANDS, full_node_name, ParamClient, ServiceError
+from quad_sim.cli import EXIT_FAIL, EXIT_USAGE, ServiceError, UsageError
 
 PROTOCOL = 1
 MAX_LINE = 1 << 20    # [bytes] longest request or answer (a dump of a node: about 10 kB)
@@ -138,6 +138,8 @@ class ParamRelay:
         """
         import rclpy
         from rclpy.executors import SingleThreadedExecutor
+        from quad_sim import param_services
+        self.services = param_services
         self.domain = domain_id() if domain is None else domain
         self.sock = socket.socket(socket.AF_UNIX, socket.SOCK_STREAM)
         try:
@@ -189,18 +191,20 @@ class ParamRelay:
         if request.get('env') != _discovery_env():
             return {'refused': 'discovery settings differ'}
         out = io.StringIO()
+        ps = self.services
         try:
             args = types.SimpleNamespace(**{f: request.get(f) for f in FIELDS})
-            if args.command not in COMMANDS:
+            if args.command not in ps.COMMANDS:
                 raise UsageError(f'unknown command {args.command!r}')
             timeout, elapsed = float(args.timeout), float(args.elapsed)
-            fqn = full_node_name(str(args.node))
+            fqn = ps.full_node_name(str(args.node))
             client = self.clients.get(fqn)
             if client is None:
-                client = self.clients[fqn] = ParamClient(self.node, self.executor, fqn, timeout)
+                client = self.clients[fqn] = ps.ParamClient(self.node, self.executor, fqn,
+                                                            timeout)
             client.timeout = timeout
             client.started = time.monotonic() - elapsed
-            code, error = COMMANDS[args.command](client, args, out), None
+            code, error = ps.COMMANDS[args.command](client, args, out), None
         except UsageError as exc:
             code, error = EXIT_USAGE, str(exc)
         except ServiceError as exc:

@@ -17,7 +17,7 @@ import re
 import time
 
 import yaml
-from quad_sim.cli import did_you_mean, EXIT_OK, UsageError
+from quad_sim.cli import did_you_mean, EXIT_OK, ServiceError, UsageError
 from quad_sim.config import nest, yaml_value
 
 _NODE_RE = re.compile(r'^(/[A-Za-z_][A-Za-z0-9_]*)+$')
@@ -32,10 +32,6 @@ _INT64 = (-(1 << 63), (1 << 63) - 1)
 # nan, inf, infinity in any case, signed, with or without YAML's leading dot (.nan, -.inf)
 _NON_FINITE = re.compile(r'^[-+]?\.?(nan|inf|infinity)$', re.I)
 REPORT_RESERVE = 0.5  # [s] wall time kept within --timeout to report a missing node and exit
-
-
-class ServiceError(Exception):
-    """The node was found but a service call did not complete; exit 1."""
 
 
 # --------------------------------------------------------------------------- plain helpers

@@ -79,20 +79,21 @@ def served_node(make_node, target, client_name):
     rclpy.shutdown(context=ctx)
 
 
-# quad_param in a process that reports, as its last line on stderr, whether it loaded rclpy
-# (through a graph's parameter relay it must not: it starts no DDS participant)
+# quad_param in a process that reports, as its last line on stderr, whether it loaded rclpy or
+# yaml (through a graph's parameter relay it loads neither: it starts no DDS participant, and
+# takes as little CPU as it can from a real-time flight)
 _REPORT_RCLPY = ('import sys\n'
                  'from quad_sim.apps import param\n'
                  'rc = param.main(sys.argv[1:])\n'
                  'sys.stdout.flush()\n'
-                 'print("rclpy loaded" if "rclpy" in sys.modules else "no rclpy", '
-                 'file=sys.stderr)\n'
+                 'got = [m for m in ("rclpy", "yaml") if m in sys.modules]\n'
+                 'print("loaded " + ",".join(got) if got else "loaded none", file=sys.stderr)\n'
                  'sys.exit(rc)\n')
 
 
 def quad_param_process(*argv, cwd=None, env=None):
     """Run quad_param argv in a process of its own; return (exit code, stdout, the stderr
-    lines but the last, 'rclpy loaded' or 'no rclpy')."""
+    lines but the last, 'loaded none' or 'loaded rclpy,yaml' (what it loaded of the two))."""
     res = subprocess.run([sys.executable, '-c', _REPORT_RCLPY, *argv], capture_output=True,
                          text=True, timeout=120, env=dict(os.environ if env is None else env),
                          cwd=cwd)

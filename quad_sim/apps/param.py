@@ -31,8 +31,13 @@ import sys
 import time
 
 from quad_sim.cli import (EXIT_FAIL, EXIT_OK, EXIT_USAGE, process_age, quiet_closed_stdout,
-                          split_ros_args, UsageError, UsageParser)
-from quad_sim.param_services import COMMANDS, full_node_name, ParamClient, ServiceError
+                          ServiceError, split_ros_args, UsageError, UsageParser)
+
+# quad_sim.param_services.COMMANDS, named here so that a call through the relay imports no
+# more than quad_sim.param_relay: measured, the services module's imports (yaml,
+# quad_sim.config) were 61 of the 80 ms quad_param spent importing, on a core a real-time
+# flight needs (test_param_cli checks the two agree)
+COMMAND_NAMES = ('list', 'get', 'set', 'dump', 'load')
 
 # a command-line word that is a negative number (-0.5, -1e-3, -inf, -.inf) is a VALUE,
 # not an option (argparse alone takes only -1 and -0.5 as numbers)
@@ -59,7 +64,7 @@ def parse_args(argv):
                'exit status: 0 success, 2 bad input or a rejected value, 1 other failures',
         formatter_class=argparse.RawDescriptionHelpFormatter)
     ap._negative_number_matcher = _NEGATIVE_NUMBER   # argparse's own test, widened
-    ap.add_argument('command', choices=tuple(COMMANDS), help='what to do')
+    ap.add_argument('command', choices=COMMAND_NAMES, help='what to do')
     ap.add_argument('node', help='node name, e.g. bsmc_controller or /ns/bsmc_controller')
     ap.add_argument('name', nargs='?', help='parameter name (list: a prefix; load: the FILE)')
     ap.add_argument('value', nargs='?', help='set: the new value, read as YAML')
@@ -92,7 +97,6 @@ def run(args, ros_args=(), out=None, started=None):
     """
     started = time.monotonic() if started is None else started
     out = out or sys.stdout
-    fqn = full_node_name(args.node)
     if not (ros_args or args.direct):
         from quad_sim.param_relay import ask
         answer = ask(args, started, RELAY_WAIT * args.timeout)
@@ -102,7 +106,9 @@ def run(args, ros_args=(), out=None, started=None):
                 raise (UsageError if answer['code'] == EXIT_USAGE else ServiceError)(
                     answer['error'])
             return answer['code']
+    from quad_sim.param_services import COMMANDS, full_node_name, ParamClient
     from quad_sim.ros_common import ToolNode
+    fqn = full_node_name(args.node)
     with ToolNode('quad_param', ros_args) as (node, executor):
         client = ParamClient(node, executor, fqn, args.timeout, started)
         return COMMANDS[args.command](client, args, out)

@@ -209,7 +209,7 @@ def test_quad_param_during_a_flight_goes_through_the_recorders_relay(tmp_path):
             p.kill()
             p.wait()
         p.stdout.close()
-    assert (rc, out, ros) == (0, 'set bsmc.z.k1 = 4.5\n', 'no rclpy'), err
+    assert (rc, out, ros) == (0, 'set bsmc.z.k1 = 4.5\n', 'loaded none'), err
     assert code == 0, rest[-3000:]
     changes = [(node, name, value) for _, node, name, value in
                load_run(str(tmp_path / 'run')).param_events]

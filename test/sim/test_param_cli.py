@@ -419,14 +419,14 @@ def test_relay_sets_without_ros_in_the_caller(live, relay):
     served = relay.served
     try:
         rc, out, err, ros = quad_param_process('set', 'bsmc_controller', 'bsmc.z.k1', '4.5')
-        assert (rc, out, err, ros) == (0, 'set bsmc.z.k1 = 4.5\n', [], 'no rclpy')
+        assert (rc, out, err, ros) == (0, 'set bsmc.z.k1 = 4.5\n', [], 'loaded none')
         assert _get(live, 'bsmc.z.k1') == 4.5
         rc, out, err, ros = quad_param_process('get', 'bsmc_controller', 'bsmc.z.k1')
-        assert (rc, out, ros) == (0, '4.5\n', 'no rclpy')
+        assert (rc, out, ros) == (0, '4.5\n', 'loaded none')
         assert relay.served == served + 2
         rc, out, err, ros = quad_param_process('set', 'bsmc_controller', 'bsmc.z.k1', '4.25',
                                          '--direct')
-        assert (rc, out, ros) == (0, 'set bsmc.z.k1 = 4.25\n', 'rclpy loaded'), err
+        assert (rc, out, ros) == (0, 'set bsmc.z.k1 = 4.25\n', 'loaded rclpy,yaml'), err
         assert relay.served == served + 2 and _get(live, 'bsmc.z.k1') == 4.25
     finally:
         _cli('set', 'bsmc_controller', 'bsmc.z.k1', repr(default_params()['bsmc.z.k1']),
@@ -447,7 +447,7 @@ def test_relay_reports_bad_input_as_the_direct_call_does(live, relay, argv, text
     before = _all(live)
     served = relay.served
     rc, out, err, ros = quad_param_process(*argv)
-    assert (rc, ros, relay.served) == (2, 'no rclpy', served + 1)
+    assert (rc, ros, relay.served) == (2, 'loaded none', served + 1)
     assert len(err) == 1 and err[0].startswith('quad_param: ') and text in err[0], err
     assert _all(live) == before
 
@@ -457,12 +457,12 @@ def test_relay_dump_and_load_use_the_callers_folder(live, relay, tmp_path):
     relay's."""
     rc, out, err, ros = quad_param_process('dump', 'bsmc_controller', '-o', 'gains.yaml',
                                      cwd=tmp_path)
-    assert (rc, ros) == (0, 'no rclpy'), err
+    assert (rc, ros) == (0, 'loaded none'), err
     doc = yaml.safe_load((tmp_path / 'gains.yaml').read_text())
     assert doc['/bsmc_controller']['ros__parameters']['bsmc']['z']['c1'] == _get(live,
                                                                               'bsmc.z.c1')
     rc, out, err, ros = quad_param_process('load', 'bsmc_controller', 'gains.yaml', cwd=tmp_path)
-    assert (rc, ros) == (0, 'no rclpy') and 'parameters on /bsmc_controller' in out, err
+    assert (rc, ros) == (0, 'loaded none') and 'parameters on /bsmc_controller' in out, err
 
 
 def test_relay_survives_bad_callers_and_turns_strangers_away(live, relay):
@@ -492,7 +492,13 @@ def test_relay_survives_bad_callers_and_turns_strangers_away(live, relay):
     with pytest.raises(param_relay.RelayBusy, match='another parameter relay serves'):
         param_relay.ParamRelay(None)
     rc, out, err, ros = quad_param_process('get', 'bsmc_controller', 'law')
-    assert (rc, out, ros) == (0, _get(live, 'law') + '\n', 'no rclpy'), err
+    assert (rc, out, ros) == (0, _get(live, 'law') + '\n', 'loaded none'), err
+
+
+def test_the_front_end_knows_every_command():
+    """quad_param's command names (kept in the front end, so that a call through the relay
+    does not import the services module) are the commands the services module runs."""
+    assert param_app.COMMAND_NAMES == tuple(param_cli.COMMANDS)
 
 
 def test_without_a_relay_quad_param_makes_the_calls_itself():
@@ -505,4 +511,4 @@ def test_without_a_relay_quad_param_makes_the_calls_itself():
             s.connect(param_relay.address(dom))
     rc, out, err, ros = quad_param_process('get', '/nobody', 'x', '--timeout', '1',
                                            env=dict(os.environ, ROS_DOMAIN_ID=str(dom)))
-    assert (rc, ros) == (2, 'rclpy loaded')
+    assert (rc, ros) == (2, 'loaded rclpy,yaml')

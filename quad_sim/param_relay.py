@@ -40,6 +40,7 @@ MAX_LINE = 1 << 20    # [bytes] longest request or answer (a dump of a node: abo
 READ_TIMEOUT = 5.0    # [s] wall time for a caller to send its request once connected
 # the discovery settings a caller and the relay must share (the domain is in the address)
 DISCOVERY_ENV = ('ROS_AUTOMATIC_DISCOVERY_RANGE', 'ROS_STATIC_PEERS')
+CLIENT_TIMEOUT = 10.0  # [s] a client's timeout until a call sets the caller's --timeout
 CLOSE_WAIT = 1.0     # [s] wall time close() gives a call in progress
 FIELDS = ('command', 'node', 'name', 'value', 'output', 'timeout', 'elapsed')
 
@@ -129,17 +130,23 @@ class ParamRelay:
         relay.close()
     """
 
-    def __init__(self, context, domain=None):
+    def __init__(self, context, domain=None, nodes=()):
         """
         Bind the domain's address, create the relay's node (no parameter services, no
         rosout) and executor in context, and start serving.
 
+        :param nodes: fully qualified names of the nodes whose parameter services are matched
+            now (a client each), so that a call during the flight makes no endpoint known
+            (measured: one of the first flights through the relay held hover 88 ms at the
+            first call, when the clients were made at it); any other node at its first call
         :raises RelayBusy: the address is taken
+        :raises UsageError: a name in nodes is not a node name
         """
         import rclpy
         from rclpy.executors import SingleThreadedExecutor
         from quad_sim import param_services
         self.services = param_services
+        fqns = [param_services.full_node_name(n) for n in nodes]
         self.domain = domain_id() if domain is None else domain
         self.sock = socket.socket(socket.AF_UNIX, socket.SOCK_STREAM)
         try:
@@ -153,6 +160,8 @@ class ParamRelay:
         self.executor = SingleThreadedExecutor(context=context)
         self.executor.add_node(self.node)
         self.clients = {}     # fully qualified node name -> ParamClient (endpoints matched once)
+        for fqn in fqns:
+            self._client(fqn, CLIENT_TIMEOUT)
         self.served = 0
         self._wake_r, self._wake_w = os.pipe()
         self.thread = threading.Thread(target=self._serve, name='param_relay', daemon=True)
@@ -197,11 +206,7 @@ class ParamRelay:
             if args.command not in ps.COMMANDS:
                 raise UsageError(f'unknown command {args.command!r}')
             timeout, elapsed = float(args.timeout), float(args.elapsed)
-            fqn = ps.full_node_name(str(args.node))
-            client = self.clients.get(fqn)
-            if client is None:
-                client = self.clients[fqn] = ps.ParamClient(self.node, self.executor, fqn,
-                                                            timeout)
+            client = self._client(ps.full_node_name(str(args.node)), timeout)
             client.timeout = timeout
             client.started = time.monotonic() - elapsed
             code, error = ps.COMMANDS[args.command](client, args, out), None
@@ -213,6 +218,12 @@ class ParamRelay:
             code, error = EXIT_FAIL, f'parameter relay: {type(exc).__name__}: {exc}'
         self.served += 1
         return {'code': code, 'out': out.getvalue(), 'error': error}
+
+    def _client(self, fqn, timeout):
+        """Return the ParamClient of a node, made at the first need."""
+        if fqn not in self.clients:
+            self.clients[fqn] = self.services.ParamClient(self.node, self.executor, fqn, timeout)
+        return self.clients[fqn]
 
     def close(self):
         """

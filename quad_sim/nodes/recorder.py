@@ -18,6 +18,7 @@ complete chunk by quad_analyze / quad_sim.bag.recover_bag), 2 bad parameters or 
 cannot be created at start.
 """
 
+import re
 import sys
 import time
 
@@ -45,6 +46,7 @@ PARAMETER_EVENTS_QOS = QoSProfile(history=HistoryPolicy.KEEP_ALL,
 _QOS = {'DATA': DATA_QOS, 'LATCHED': LATCHED_QOS, 'EVENTS': PARAMETER_EVENTS_QOS}
 # topic (relative names resolve in the node's namespace), type, QoS, log time
 TOPICS = tuple((t.name, t.type, _QOS[t.qos], LOG_TIME[t.name]) for t in RECORDED)
+NODE_BASENAME = re.compile(r'^[A-Za-z_][A-Za-z0-9_]*$')   # a relay_nodes entry
 BATCH_PERIOD = 0.01  # [s] wall time between bursts of taking messages (they queue in DDS)
 # [s] wall time between looks at the producers while draining (their leaving is a graph event,
 # which wakes no spin): the drain ends at most this long after the last one left
@@ -64,6 +66,10 @@ class RecorderNode(Node):
             raise ConfigError('parameters: bag_path: missing required value')
         self.drain_time = v['drain_time']
         self.drain_max = v['drain_max']
+        self.relay_nodes = [n.strip() for n in v['relay_nodes'].split(',') if n.strip()]
+        bad = [n for n in self.relay_nodes if not NODE_BASENAME.match(n)]
+        if bad:
+            raise ConfigError(f'parameters: relay_nodes: {bad[0]!r} is not a node name')
         self.writer = BagWriter(v['bag_path'], compression=v['compression'])
         self.bag_path = v['bag_path']
         self.log_clock = LogClock()
@@ -197,7 +203,10 @@ def _make_node(stop):
     node = RecorderNode()
     node.stop = stop
     try:
-        node.relay = ParamRelay(node.context)   # quad_param's calls, without a new participant
+        # quad_param's calls, without a new participant; the services of the graph's nodes
+        # are matched now, not during the flight
+        ns = node.get_namespace().rstrip('/')
+        node.relay = ParamRelay(node.context, nodes=[f'{ns}/{n}' for n in node.relay_nodes])
     except RelayBusy as exc:
         node.relay = None
         print(f'bag_recorder: {exc}; quad_param calls go through it', flush=True)

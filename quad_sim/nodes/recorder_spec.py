@@ -17,8 +17,12 @@ REC_SPECS = (
               60.0),
     ParamSpec('drain_max', 'float', 'on stop, take late messages for at most this long', 's',
               0.0, 3600.0),
+    ParamSpec('relay_nodes', 'str', "comma-separated nodes (in the recorder's namespace) whose "
+              "parameter services quad_param's relay (quad_sim.param_relay) matches at start, "
+              'before the flight; another node is matched at its first call'),
 )
-REC_DEFAULTS = {'bag_path': '', 'compression': 'zstd', 'drain_time': 0.5, 'drain_max': 10.0}
+REC_DEFAULTS = {'bag_path': '', 'compression': 'zstd', 'drain_time': 0.5, 'drain_max': 10.0,
+                'relay_nodes': 'plant_sim,bsmc_controller,trajectory_generator'}
 # how a topic's log time is chosen (quad_sim.log_time): at its simulation-time stamp (the
 # first builtin_interfaces/Time of the message, or controller_state's stamp_s), /clock (which
 # also advances the recorder's clock), or at receipt (the latest /clock)

@@ -406,7 +406,7 @@ def relay(live):
     from quad_sim.param_relay import ParamRelay
     ctx = rclpy.Context()
     rclpy.init(context=ctx)
-    r = ParamRelay(ctx)
+    r = ParamRelay(ctx, nodes=['/bsmc_controller'])
     yield r
     r.close()
     rclpy.shutdown(context=ctx)
@@ -415,7 +415,13 @@ def relay(live):
 def test_relay_sets_without_ros_in_the_caller(live, relay):
     """With a relay serving the domain, quad_param set and get go through it: the caller loads
     no rclpy (it starts no DDS participant beside the running graph), the node's value
-    changes, and the output is the direct call's; --direct makes the calls itself."""
+    changes, and the output is the direct call's; --direct makes the calls itself. The
+    services of the node it was given at start are matched before any call."""
+    client = relay.clients['/bsmc_controller']
+    end = time.monotonic() + 10.0
+    while not all(c.service_is_ready() for c in client.clients.values()):
+        assert time.monotonic() < end, 'the relay never matched the services it was given'
+        time.sleep(0.05)
     served = relay.served
     try:
         rc, out, err, ros = quad_param_process('set', 'bsmc_controller', 'bsmc.z.k1', '4.5')
@@ -493,6 +499,28 @@ def test_relay_survives_bad_callers_and_turns_strangers_away(live, relay):
         param_relay.ParamRelay(None)
     rc, out, err, ros = quad_param_process('get', 'bsmc_controller', 'law')
     assert (rc, out, ros) == (0, _get(live, 'law') + '\n', 'loaded none'), err
+
+
+def test_relay_and_recorder_refuse_bad_node_names(tmp_path):
+    """A relay given a name that is no node name raises at once and leaves its address free;
+    bag_recorder's relay_nodes parameter is checked with the others (exit 2, one line)."""
+    from rclpy.parameter import Parameter
+    from quad_sim.config import ConfigError
+    from quad_sim.nodes.recorder import RecorderNode
+    from quad_sim.param_relay import ParamRelay
+    ctx = rclpy.Context()
+    dom = fresh_domain()
+    rclpy.init(context=ctx, domain_id=dom)
+    try:
+        with pytest.raises(param_cli.UsageError, match="'bad name' is not a valid node name"):
+            ParamRelay(ctx, domain=dom, nodes=['/ok', 'bad name'])
+        ParamRelay(ctx, domain=dom).close()     # the address was not kept
+        with pytest.raises(ConfigError, match="relay_nodes: 'a/b' is not a node name"):
+            RecorderNode(context=ctx, parameter_overrides=[
+                Parameter('bag_path', value=str(tmp_path / 'bag')),
+                Parameter('relay_nodes', value='plant_sim, a/b')])
+    finally:
+        rclpy.shutdown(context=ctx)
 
 
 def test_the_front_end_knows_every_command():

@@ -33,7 +33,7 @@ import time
 
 import yaml
 
-from quad_sim import failsafe, recording
+from quad_sim import failsafe, realtime, recording
 from quad_sim.cli import (EXIT_DIVERGED, EXIT_FAIL, EXIT_OK, EXIT_SILENT, EXIT_USAGE,
                           GRAPH_NODES, ready_line, signal_name, STEP0_LINE, UsageError)
 from quad_sim.config import ConfigError, dds_env, nest
@@ -187,14 +187,17 @@ def command_label(argv):
 class Graph:
     """The four processes, started and stopped together."""
 
-    def __init__(self, params_path, env, quiet, commands=None, keep_fds=()):
+    def __init__(self, params_path, env, quiet, commands=None, keep_fds=(), fifo=None):
         """
         Prepare (nothing starts yet).
 
         :param commands: node name -> the argv of a user's command started in its place
         :param keep_fds: file descriptors every node inherits (a ROS domain's lock,
             quad_sim.domains: held as long as a node lives)
+        :param fifo: node name -> the SCHED_FIFO priority its process gets (quad_sim.realtime)
         """
+        self.fifo = dict(fifo or {})
+        self.scheduling = {}   # label -> 'SCHED_FIFO N', or 'normal: why it was refused'
         self.params_path = params_path
         self.keep_fds = tuple(keep_fds)
         self.env = env
@@ -220,6 +223,11 @@ class Graph:
                              stderr=subprocess.STDOUT, start_new_session=True, text=True,
                              bufsize=1, pass_fds=self.keep_fds)
         self.procs[name] = p
+        if name in self.fifo:
+            # Popen returns once the child exec'd: it is importing, its threads are not made
+            why = realtime.raise_priority(p.pid, self.fifo[name])
+            self.scheduling[self.labels[name]] = (f'SCHED_FIFO {self.fifo[name]}' if why is None
+                                                  else f'normal: {why}')
         th = threading.Thread(target=self._pump, args=(name, p), daemon=True)
         th.start()
         return p
@@ -464,11 +472,15 @@ def run_graph(run, node_params, bag_path, domain_id=None, quiet=False, commands=
         node_params = dict(node_params, plant_sim=dict(
             {'match_timeout': READY_TIMEOUT}, **node_params['plant_sim']))
         write_params(params_path, node_params, bag_path, shared)
+        fifo = {}
+        if not node_params['plant_sim'].get('lockstep', True):
+            prio = realtime.fifo_priority()
+            fifo = {n: prio for n in realtime.LOOP_NODES if prio and n not in (commands or {})}
     except (UsageError, ConfigError) as exc:
         return EXIT_USAGE, str(exc), info
     except OSError as exc:
         return EXIT_USAGE, f'{params_path}: cannot write: {exc.strerror or exc}', info
-    graph = Graph(params_path, node_env(domain_id, localhost), quiet, commands, keep_fds)
+    graph = Graph(params_path, node_env(domain_id, localhost), quiet, commands, keep_fds, fifo)
     stopping = {'sig': None}
 
     def on_signal(signum, frame):
@@ -488,6 +500,15 @@ def run_graph(run, node_params, bag_path, domain_id=None, quiet=False, commands=
                     graph.start(n)
                 except OSError as exc:   # a user's command that cannot be run
                     return EXIT_USAGE, f'{graph.labels[n]}: cannot start: {exc}', info
+        if graph.scheduling:
+            info['scheduling'] = dict(graph.scheduling)
+            refused = {n: v for n, v in graph.scheduling.items() if v.startswith('normal')}
+            if refused:
+                why = next(iter(refused.values()))[len('normal: '):]
+                print(f'quad_bringup: real-time scheduling (SCHED_FIFO) refused for '
+                      f'{", ".join(refused)} ({why}): the loop runs at normal priority, and '
+                      'what starts beside it can hold it (config/realtime.yaml; README, '
+                      'Benchmarks)', file=sys.stderr, flush=True)
         failed = graph.wait_started(lambda: stopping['sig'] is not None)
         if failed is not None:
             return failed + (info,)

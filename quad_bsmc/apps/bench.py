@@ -23,7 +23,8 @@ against the floor of one node process (python started, rclpy imported and initia
 created and destroyed) measured in the same run; (5) retuning in real time
 (quad_bsmc.apps.bench_retune): the stale commands and failsafe changes of a 30 s real-time
 circle without and with ten `quad_param set` calls during the flight, through the graph's
-parameter relay and with --direct (each call a DDS participant of its own); (6) every node's
+parameter relay and with --direct (each call a DDS participant of its own), the loop under
+SCHED_FIFO (config/realtime.yaml) and then under the normal scheduler; (6) every node's
 `--help` as a process (target: under 2 s), against a bare interpreter started in the same run
 (`python -c pass`).
 
@@ -311,10 +312,12 @@ def startstop_part(domain_id):
 
 def retune_part(domain_id, duration=30.0, calls=10):
     """Fly the real-time circle without quad_param calls, with calls through the relay and
-    with --direct calls; print the three; return the exit code."""
-    for n, direct in ((0, False), (calls, False), (calls, True)):
+    with --direct calls, the loop under SCHED_FIFO; then both kinds of calls again under the
+    normal scheduler; print the five; return the exit code."""
+    for n, direct, fifo in ((0, False, True), (calls, False, True), (calls, True, True),
+                            (calls, False, False), (calls, True, False)):
         try:
-            res = retune_run(duration, n, domain_id, direct=direct)
+            res = retune_run(duration, n, domain_id, direct=direct, fifo=fifo)
         except (RuntimeError, subprocess.SubprocessError) as exc:
             print(f'retune: failed: {exc}', file=sys.stderr)
             return 1

@@ -45,12 +45,30 @@ def _lines(stream, out, step0):
             step0.set()
 
 
-def retune_run(duration, calls, domain_id, timeout=600.0, direct=False):
+def _config_without_fifo(tmp):
+    """Return a copy of the config folder in tmp whose realtime.yaml turns SCHED_FIFO off."""
+    from quad_sim.config import config_dir
+    out = os.path.join(tmp, 'config')
+    shutil.copytree(config_dir(), out)
+    path = os.path.join(out, 'realtime.yaml')
+    with open(path, encoding='utf-8') as f:
+        text = f.read()
+    new = re.sub(r'fifo_priority: *\d+', 'fifo_priority: 0', text)
+    if new == text:
+        raise RuntimeError(f'{path}: no fifo_priority to turn off')
+    with open(path, 'w', encoding='utf-8') as f:
+        f.write(new)
+    return out
+
+
+def retune_run(duration, calls, domain_id, timeout=600.0, direct=False, fifo=True):
     """
     Fly the real-time circle with calls quad_param sets; return {'stale_commands',
     'failsafe_events', 'max_lateness' [s], 'call_s': [wall s of each call], 'exit'}.
 
     :param direct: the calls make their own node (quad_param --direct), not the relay's
+    :param fifo: the loop under SCHED_FIFO as config/realtime.yaml says (False: a copy of the
+        config with fifo_priority 0, the normal scheduler)
 
     :raises RuntimeError: quad_bringup did not start the flight or left no run_info.yaml
     """
@@ -58,6 +76,8 @@ def retune_run(duration, calls, domain_id, timeout=600.0, direct=False):
     env.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
     bindir = os.path.dirname(sys.executable)
     tmp = tempfile.mkdtemp(prefix='quad_bench_retune_')
+    if not fifo:
+        env['QUAD_BSMC_CONFIG_DIR'] = _config_without_fifo(tmp)
     k1 = default_params()[GAIN]
     out, step0 = [], threading.Event()
     calls_s, failed = [], 0
@@ -70,7 +90,10 @@ def retune_run(duration, calls, domain_id, timeout=600.0, direct=False):
         reader = threading.Thread(target=_lines, args=(p.stdout, out, step0), daemon=True)
         reader.start()
         try:
-            if not step0.wait(timeout) or p.poll() is not None:
+            end = time.monotonic() + timeout
+            while not step0.wait(0.1) and p.poll() is None and time.monotonic() < end:
+                pass    # a quad_bringup that exits before step 0 ends the wait
+            if not step0.is_set() or p.poll() is not None:
                 raise RuntimeError('no step 0: ' + ' | '.join(out[-3:]))
             t0 = time.monotonic()
             for i in range(calls):
@@ -107,7 +130,8 @@ def retune_run(duration, calls, domain_id, timeout=600.0, direct=False):
             'failsafe_events': info.get('failsafe_events'),
             'max_lateness': late[-1] if late else None, 'call_s': calls_s, 'failed': failed,
             'exit': rc,
-            'tail': [] if rc == 0 else out[-5:], 'output': out, 'direct': direct}
+            'tail': [] if rc == 0 else out[-5:], 'output': out, 'direct': direct,
+            'scheduling': info.get('scheduling') or {}}
 
 
 def print_retune(res, duration, calls):
@@ -116,7 +140,8 @@ def print_retune(res, duration, calls):
     how = ' --direct' if res.get('direct') and calls else ''
     print(f'real-time circle {duration:g} s, {calls} quad_param set{how} calls: '
           f'{failsafe_text(res)}; max lateness '
-          f'{"-" if late is None else f"{late:.4f} s"}; exit {res["exit"]}')
+          f'{"-" if late is None else f"{late:.4f} s"}; exit {res["exit"]}; loop '
+          f'{", ".join(sorted(set(res["scheduling"].values()))) or "normal scheduler"}')
     for line in res['tail']:
         print(f'  quad_bringup: {line}')
     if res['call_s']:
@@ -133,6 +158,9 @@ def main(argv=None):
     ap.add_argument('--calls', type=int, default=10, help='quad_param set calls (default 10)')
     ap.add_argument('--direct', action='store_true',
                     help='each call with a node of its own (quad_param --direct)')
+    ap.add_argument('--no-fifo', action='store_true',
+                    help='the loop under the normal scheduler (config/realtime.yaml copied with '
+                         'fifo_priority 0)')
     ap.add_argument('--log', metavar='FILE', help="write quad_bringup's output into FILE")
     ap.add_argument('--domain-id', type=int, default=100 + os.getpid() % 100,
                     help='ROS_DOMAIN_ID of the run (default 100 + pid %% 100)')
@@ -140,7 +168,8 @@ def main(argv=None):
     if not 0 <= args.domain_id <= 232 or args.duration <= 0 or args.calls < 0:
         ap.error('need 0 <= --domain-id <= 232, --duration > 0 and --calls >= 0')
     try:
-        res = retune_run(args.duration, args.calls, args.domain_id, direct=args.direct)
+        res = retune_run(args.duration, args.calls, args.domain_id, direct=args.direct,
+                         fifo=not args.no_fifo)
     except (RuntimeError, subprocess.SubprocessError) as exc:
         print(f'retune: failed: {exc}', file=sys.stderr)
         return 1

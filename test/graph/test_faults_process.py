@@ -25,7 +25,7 @@ import numpy as np
 import pytest
 import yaml
 
-from quad_sim import graph, recording
+from quad_sim import graph, realtime, recording
 from quad_sim.bag import BagError, BagReader
 from quad_sim.cli import UsageError
 from quad_sim.config import config_dir, defaults, PLANT_SPECS
@@ -637,6 +637,16 @@ LATENESS = re.compile(r'max lateness ([0-9.]+) s')
 FAILSAFE_OVER = re.compile(r'\[plant_sim\]: failsafe over at t = ([0-9.]+) s')
 
 
+def _fifo_permitted():
+    """Return True if this machine lets us put a process under SCHED_FIFO (a probe child)."""
+    p = subprocess.Popen([sys.executable, '-c', 'import time; time.sleep(60)'])
+    try:
+        return realtime.raise_priority(p.pid, realtime.fifo_priority()) is None
+    finally:
+        p.kill()
+        p.wait()
+
+
 @pytest.mark.bag_contract(skip='checked in the test, with the slack the run measured')
 def test_realtime_failsafe_is_in_the_bag(tmp_path):
     """Given a real-time flight under way, when bsmc_controller stops answering (SIGSTOP,
@@ -662,6 +672,14 @@ def test_realtime_failsafe_is_in_the_bag(tmp_path):
     try:
         run.wait_under_way(topic='/rotor_cmd')  # the controller answers (kernels compiled)
         pid = run.node_pid('quad_bsmc.nodes.controller')
+        # the loop's two processes fly under SCHED_FIFO (config/realtime.yaml), every thread
+        # of theirs (rclpy's and Fast DDS's inherit it), where the system permits it
+        fifo = _fifo_permitted()
+        for module in ('quad_sim.nodes.plant', 'quad_bsmc.nodes.controller'):
+            node = run.node_pid(module)
+            policies = {os.sched_getscheduler(int(tid))
+                        for tid in os.listdir(f'/proc/{node}/task')}
+            assert policies == {os.SCHED_FIFO if fifo else os.SCHED_OTHER}, (module, policies)
         seen = len(run.err)
         t_stop = time.monotonic()
         os.kill(pid, signal.SIGSTOP)
@@ -737,6 +755,14 @@ def test_realtime_failsafe_is_in_the_bag(tmp_path):
         from quad_bsmc.apps.analyze import analyse
         with open(os.path.join(run.bag, 'run_info.yaml'), encoding='utf-8') as f:
             info = yaml.safe_load(f)
+        prio = realtime.fifo_priority()
+        if fifo:
+            assert info['scheduling'] == {'plant_sim': f'SCHED_FIFO {prio}',
+                                          'bsmc_controller': f'SCHED_FIFO {prio}'}, info
+        else:
+            assert set(info['scheduling']) == {'plant_sim', 'bsmc_controller'}, info
+            assert all(v.startswith('normal: ') for v in info['scheduling'].values()), info
+            assert 'real-time scheduling (SCHED_FIFO) refused for plant_sim' in text
         evs = info['failsafe_events']
         assert {'t': round(float(t_d), 3), 'phase': 'descent'} in evs, evs
         assert {'t': round(float(t_over), 3), 'phase': 'nominal'} in evs, evs

@@ -306,3 +306,41 @@ def test_unchanged_copy_of_scenarios_loads(tmp_path):
     """The round trip through yaml.safe_dump used above keeps the file valid."""
     scns, _ = qs.load_scenarios(scenario_file(tmp_path, lambda d: None))
     assert scns['circle'] == qs.load_scenarios()[0]['circle']
+
+
+# --- real-time scheduling ------------------------------------------------------------------------
+
+
+def test_realtime_priority_read_from_its_file(tmp_path, monkeypatch):
+    """config/realtime.yaml gives the loop's SCHED_FIFO priority; a value outside 0..99 is
+    refused naming the file and the key."""
+    from quad_sim import realtime
+    assert realtime.fifo_priority() == 20
+    monkeypatch.setenv('QUAD_BSMC_CONFIG_DIR', shipped_copy(
+        tmp_path, 'realtime.yaml', lambda t: t.replace('fifo_priority: 20', 'fifo_priority: 120')))
+    with pytest.raises(qc.ConfigError) as err:
+        realtime.fifo_priority()
+    msg = str(err.value)
+    assert 'realtime.yaml' in msg and 'scheduling.fifo_priority: ' in msg and 'outside' in msg
+
+
+def test_raise_priority_puts_a_process_under_fifo_or_says_why():
+    """raise_priority gives a running process SCHED_FIFO at the priority (where the system
+    permits it; else it stays under the normal scheduler and the reason is returned); a
+    process that is gone gives its reason too."""
+    import subprocess
+    import sys
+    from quad_sim import realtime
+    p = subprocess.Popen([sys.executable, '-c', 'import time; time.sleep(60)'])
+    try:
+        why = realtime.raise_priority(p.pid, 20)
+        if why is None:
+            assert os.sched_getscheduler(p.pid) == os.SCHED_FIFO
+            assert os.sched_getparam(p.pid).sched_priority == 20
+        else:
+            assert os.sched_getscheduler(p.pid) == os.SCHED_OTHER
+            assert why == 'Operation not permitted'
+    finally:
+        p.kill()
+        p.wait()
+    assert realtime.raise_priority(p.pid, 20) == 'No such process'

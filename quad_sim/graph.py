@@ -198,6 +198,7 @@ class Graph:
         """
         self.fifo = dict(fifo or {})
         self.scheduling = {}   # label -> 'SCHED_FIFO N', or 'normal: why it was refused'
+        self.fifo_refused = {}  # label -> why the system refused SCHED_FIFO
         self.params_path = params_path
         self.keep_fds = tuple(keep_fds)
         self.env = env
@@ -226,8 +227,12 @@ class Graph:
         if name in self.fifo:
             # Popen returns once the child exec'd: it is importing, its threads are not made
             why = realtime.raise_priority(p.pid, self.fifo[name])
-            self.scheduling[self.labels[name]] = (f'SCHED_FIFO {self.fifo[name]}' if why is None
-                                                  else f'normal: {why}')
+            label = self.labels[name]
+            if why is None:
+                self.scheduling[label] = f'SCHED_FIFO {self.fifo[name]}'
+            else:
+                self.scheduling[label] = f'normal: {why}'
+                self.fifo_refused[label] = why
         th = threading.Thread(target=self._pump, args=(name, p), daemon=True)
         th.start()
         return p
@@ -475,7 +480,8 @@ def run_graph(run, node_params, bag_path, domain_id=None, quiet=False, commands=
         fifo = {}
         if not node_params['plant_sim'].get('lockstep', True):
             prio = realtime.fifo_priority()
-            fifo = {n: prio for n in realtime.LOOP_NODES if prio and n not in (commands or {})}
+            if prio:
+                fifo = {n: prio for n in realtime.LOOP_NODES if n not in (commands or {})}
     except (UsageError, ConfigError) as exc:
         return EXIT_USAGE, str(exc), info
     except OSError as exc:
@@ -502,13 +508,12 @@ def run_graph(run, node_params, bag_path, domain_id=None, quiet=False, commands=
                     return EXIT_USAGE, f'{graph.labels[n]}: cannot start: {exc}', info
         if graph.scheduling:
             info['scheduling'] = dict(graph.scheduling)
-            refused = {n: v for n, v in graph.scheduling.items() if v.startswith('normal')}
-            if refused:
-                why = next(iter(refused.values()))[len('normal: '):]
-                print(f'quad_bringup: real-time scheduling (SCHED_FIFO) refused for '
-                      f'{", ".join(refused)} ({why}): the loop runs at normal priority, and '
-                      'what starts beside it can hold it (config/realtime.yaml; README, '
-                      'Benchmarks)', file=sys.stderr, flush=True)
+        if graph.fifo_refused:
+            why = next(iter(graph.fifo_refused.values()))
+            print(f'quad_bringup: real-time scheduling (SCHED_FIFO) refused for '
+                  f'{", ".join(graph.fifo_refused)} ({why}): the loop runs at normal '
+                  'priority, and what starts beside it can hold it (config/realtime.yaml; '
+                  'README, Benchmarks)', file=sys.stderr, flush=True)
         failed = graph.wait_started(lambda: stopping['sig'] is not None)
         if failed is not None:
             return failed + (info,)

@@ -76,7 +76,7 @@ class RecorderNode(Node):
         self.received = 0
         self.write_error = None  # BagError of a failed disk write; the recorder then stops
         self.stop = None         # StopFlag, set by main()
-        self.relay = None        # quad_sim.param_relay.ParamRelay, started by main()
+        self.relay = None        # quad_sim.param_relay.ParamRelay, started by _make_node()
         self.last_rx_wall = time.monotonic()
         self.subs = []
         for name, mtype, qos, rule in TOPICS:
@@ -208,7 +208,6 @@ def _make_node(stop):
         ns = node.get_namespace().rstrip('/')
         node.relay = ParamRelay(node.context, nodes=[f'{ns}/{n}' for n in node.relay_nodes])
     except RelayBusy as exc:
-        node.relay = None
         print(f'bag_recorder: {exc}; quad_param calls go through it', flush=True)
     return node
 

@@ -75,16 +75,17 @@ def _peers(node, count, infos):
     return tuple(sorted(names))
 
 
-def matches(node):
+def matches(node, takers=()):
     """Return {'pub TOPIC' or 'sub TOPIC': peer names or None (pending)} of a node's data
-    endpoints (_peers)."""
+    endpoints (_peers); takers: its ros_common.Taker subscriptions, which are not in
+    node.subscriptions."""
     table = {}
     for pub in node.publishers:
         t = pub.topic_name
         if _data_topic(t):
             table[f'pub {t}'] = _peers(node, pub.get_subscription_count(),
                                        node.get_subscriptions_info_by_topic(t))
-    for sub in node.subscriptions:
+    for sub in (*node.subscriptions, *takers):
         t = sub.topic_name
         if _data_topic(t):
             table[f'sub {t}'] = _peers(node, sub.get_publisher_count(),
@@ -158,16 +159,18 @@ def graph_matched(root, tables, ok):
 class Announcer:
     """Announce a node's matches on READY_TOPIC until its flight begins."""
 
-    def __init__(self, node, needs, begun):
+    def __init__(self, node, needs, begun, takers=()):
         """
         :param needs: {key: number of peers} the node's own minimum ({'sub /odom': 1})
         :param begun: callable, true once the node took its first per-step message
+        :param takers: the node's ros_common.Taker subscriptions (matches())
         """
         from diagnostic_msgs.msg import DiagnosticStatus
         from rclpy.clock import Clock, ClockType
         self.node = node
         self.needs = dict(needs)
         self.begun = begun
+        self.takers = tuple(takers)
         self.last = None
         self.pub = node.create_publisher(DiagnosticStatus, READY_TOPIC, _ready_qos())
         # the wall clock: simulation time does not run before the flight
@@ -180,7 +183,8 @@ class Announcer:
         if self.begun():
             self.timer.cancel()
             return
-        msg = announcement(self.node.get_name(), matches(self.node), self.needs)
+        msg = announcement(self.node.get_name(), matches(self.node, self.takers),
+                           self.needs)
         if msg != self.last:
             self.last = msg
             self.pub.publish(msg)

@@ -192,34 +192,69 @@ def spin_until_stopped(executor, stop, period=STOP_LOOK):
         executor.spin_once(timeout_sec=period)
 
 
-def spin_batched(executor, stop, progress, period):
+class Taker:
     """
-    Spin until the StopFlag is set or the context shuts down, in bursts: wait for an event,
-    run every callback that is ready, then sleep for period [s].
+    A raw subscription that no executor dispatches: take() returns the serialized messages
+    it holds, oldest first, without a callback per message.
 
-    For nodes that take a high-rate stream without answering it (the recorder, the trajectory
-    generator): the messages wait in the subscriptions' queues meanwhile, so the process
-    wakes up once per burst instead of once per message. Events other than messages (e.g.
-    parameter requests) are served at the same pace.
+    For nodes that take a high-rate stream without answering it (the recorder, the
+    trajectory generator; spin_taking): the messages wait in the middleware and are taken
+    in bursts. Measured (7 topics at 1 kHz from another process, nav_msgs/Odometry): taking
+    each through rclpy's EventsExecutor and a callback cost 26-29 us of CPU per message, a
+    take() 13-14 us, the middleware's own receiving included. rclpy (Jazzy) has no public
+    subscription outside an executor: this is a node's subscription of rclpy's own
+    implementation (what Node.create_subscription wraps), on the node, so the graph sees it
+    as the node's; it is not in node.subscriptions (readiness.matches takes it apart).
+    """
 
-    :param progress: callable returning a count that grows with every message taken
+    def __init__(self, node, msg_type, topic, qos):
+        """Subscribe node to topic; msg_type is the message class, qos a QoSProfile."""
+        from rclpy.impl.implementation_singleton import rclpy_implementation
+        from rclpy.type_support import check_is_valid_msg_type
+        check_is_valid_msg_type(msg_type)  # loads the type support the handle needs
+        with node.handle:
+            self.handle = rclpy_implementation.Subscription(
+                node.handle, msg_type, topic, qos.get_c_qos_profile())
+        self.msg_type = msg_type
+        self.topic_name = self.handle.get_topic_name()
+
+    def get_publisher_count(self):
+        """Return the number of publishers matched (as rclpy's Subscription)."""
+        return self.handle.get_publisher_count()
+
+    def take(self):
+        """Return the list of serialized messages held (empty if none)."""
+        out = []
+        take = self.handle.take_message
+        while True:
+            got = take(self.msg_type, True)
+            if got is None:
+                return out
+            out.append(got[0])
+
+    def destroy(self):
+        """Destroy the subscription (before its node)."""
+        self.handle.destroy_when_not_in_use()
+
+
+def spin_taking(executor, stop, take, period):
+    """
+    Until the StopFlag is set or the context shuts down: call take() (which drains the
+    node's Takers), then serve the executor's events (services, timers) as they come for
+    period [s] of wall time, so the process wakes up once per burst of messages, not once
+    per message, and a service request is answered at once.
     """
     import time
 
     import rclpy
     while not stop.is_set and rclpy.ok():
-        executor.spin_once(timeout_sec=STOP_LOOK)
-        spin_ready(executor, progress)
-        time.sleep(period)
-
-
-def spin_ready(executor, progress):
-    """Run the callbacks of the messages that are ready (until one spin takes nothing)."""
-    while True:
-        before = progress()
-        executor.spin_once(timeout_sec=0.0)
-        if progress() == before:
-            return
+        take()
+        end = time.monotonic() + period
+        while not stop.is_set:
+            left = end - time.monotonic()
+            if left <= 0.0:
+                break
+            executor.spin_once(timeout_sec=left)
 
 
 def make_executor(node):

@@ -37,8 +37,8 @@ from quad_sim.nodes.recorder_spec import (CLOCK, LOG_TIME, NODE_NAME, REC_DEFAUL
                                           RECEIPT, RECORDED, STATE_STAMP)
 from quad_sim.readiness import Announcer
 from quad_sim.ros_common import (current_values, DATA_QOS, declare_specs, deserialize_checked,
-                                 LATCHED_QOS, message_class, run_node, SimTime, spin_batched,
-                                 spin_ready)
+                                 LATCHED_QOS, message_class, run_node, SimTime, spin_taking,
+                                 Taker)
 
 PARAMETER_EVENTS_QOS = QoSProfile(history=HistoryPolicy.KEEP_ALL,
                                   reliability=ReliabilityPolicy.RELIABLE,
@@ -78,12 +78,13 @@ class RecorderNode(Node):
         self.stop = None         # StopFlag, set by main()
         self.relay = None        # quad_sim.param_relay.ParamRelay, started by _make_node()
         self.last_rx_wall = time.monotonic()
-        self.subs = []
+        # (Taker, write callback) of each recorded topic, taken in this order every burst
+        self.takers = []
         for name, mtype, qos, rule in TOPICS:
             full = self.resolve_topic_name(name)
             cid = self.writer.add_topic(full, mtype, qos_profile_yaml(qos))
-            self.subs.append(self.create_subscription(
-                message_class(mtype), name, self._make_cb(cid, full, rule), qos, raw=True))
+            self.takers.append((Taker(self, message_class(mtype), name, qos),
+                                self._make_cb(cid, full, rule)))
         self.sim_time = SimTime(self)  # use_sim_time: fed from the /clock recording
         # readiness (quad_sim.readiness), until the first /clock: the graph's judge wants a
         # publisher of every topic it records that a node of the graph publishes; its own
@@ -92,7 +93,21 @@ class RecorderNode(Node):
         # run's own-controller bag had 198 rotor_cmd for 3000 steps: the recorder matched it
         # late)
         self.announcer = Announcer(self, {f'sub {self.resolve_topic_name("rotor_cmd")}': 1},
-                                   lambda: self.writer.counts.get('/clock', 0) > 0)
+                                   lambda: self.writer.counts.get('/clock', 0) > 0,
+                                   [t for t, _ in self.takers])
+
+    def take(self):
+        """Write every message the subscriptions hold, topic by topic (TOPICS order)."""
+        for taker, cb in self.takers:
+            for data in taker.take():
+                cb(data)
+
+    def destroy_node(self):
+        """Destroy the subscriptions, then the node."""
+        for taker, _ in self.takers:
+            taker.destroy()
+        self.takers = []
+        return super().destroy_node()
 
     def _log_time(self, topic, rule, data):
         """Return the log time [ns] of a message (quad_sim.log_time decides)."""
@@ -132,7 +147,7 @@ class RecorderNode(Node):
                     raise
                 self.write_error = exc
                 if self.stop is not None:
-                    self.stop.is_set = True  # ends spin_batched: nothing more can be written
+                    self.stop.is_set = True  # ends spin_taking: nothing more can be written
                 return
             self.received += 1
             self.last_rx_wall = time.monotonic()
@@ -153,9 +168,9 @@ class RecorderNode(Node):
         """
         end = time.monotonic() + self.drain_max
         while time.monotonic() < end and self.write_error is None:
-            spin_ready(executor, lambda: self.received)
+            self.take()
             if self.producers_gone():
-                spin_ready(executor, lambda: self.received)
+                self.take()
                 return
             if (time.monotonic() - self.last_rx_wall >= self.drain_time
                     and self.caught_up()):
@@ -164,8 +179,8 @@ class RecorderNode(Node):
 
     def producers_gone(self):
         """Return True if no publisher is left on any recorded topic but /parameter_events."""
-        return all(s.get_publisher_count() == 0 for s in self.subs
-                   if s.topic_name != '/parameter_events')
+        return all(t.get_publisher_count() == 0 for t, _ in self.takers
+                   if t.topic_name != '/parameter_events')
 
     def caught_up(self):
         """
@@ -215,7 +230,7 @@ def _make_node(stop):
 def _run(node, executor, stop):
     """Record until stopped, then take what DDS still holds."""
     print(f'bag_recorder: recording to {node.bag_path}', flush=True)
-    spin_batched(executor, stop, lambda: node.received, BATCH_PERIOD)
+    spin_taking(executor, stop, node.take, BATCH_PERIOD)
     if node.write_error is None:
         if stop.signum is not None:
             print(f'bag_recorder: stopping on {signal_name(stop.signum)}: taking what '

@@ -26,9 +26,9 @@ from quad_sim.frames import euler_to_quat, step_time, steps_of
 from quad_sim.messages import reference_msg, WORLD_FRAME
 from quad_sim.nodes.trajectory_spec import NODE_NAME, TRAJ_SPECS, trajectory_defaults
 from quad_sim.readiness import Announcer
-from quad_sim.ros_common import (CdrTemplate, current_values, DATA_QOS, declare_specs,
-                                 flush_publishers, LATCHED_QOS, run_node, set_stamp, SimTime,
-                                 spin_batched)
+from quad_sim.ros_common import (CdrTemplate, current_values, declare_specs,
+                                 flush_publishers, LATCHED_QOS, recent_qos, run_node, set_stamp,
+                                 SimTime, spin_taking, Taker)
 from quad_sim.trajectories import N_REF, R_A, R_DDPSI, R_DPSI, R_P, R_PSI, R_V, TRAJ_PARAMS, \
     traj_eval, trajectory_array
 
@@ -84,7 +84,11 @@ class TrajectoryNode(Node):
         self.n_steps = steps_of(v['duration'], v['plant.dt'])
         self.pub_ref = self.create_publisher(MultiDOFJointTrajectory, 'reference', LATCHED_QOS)
         self.pub_path = self.create_publisher(Path, 'reference_path', LATCHED_QOS)
-        self.create_subscription(Clock, '/clock', self._on_clock, DATA_QOS, raw=True)
+        # only the newest /clock, taken once per burst (BATCH_PERIOD; ros_common.Taker): the
+        # ones between two bursts are overwritten in the middleware instead of each taken
+        # into a Python callback; measured (real-time 20 s circle): taking every /clock cost
+        # this process 104 us of CPU a step, 10 % of a core
+        self.clock_taker = Taker(self, Clock, '/clock', recent_qos(1))
         self.sim_time = SimTime(self)  # use_sim_time: fed from the subscription above
         self.next_k = 0
         self.chunks = 0
@@ -93,7 +97,17 @@ class TrajectoryNode(Node):
         self._chunk = self._chunk_template()
         self._publish_chunk()
         # readiness (quad_sim.readiness): no minimum of its own, until the first /clock
-        self.announcer = Announcer(self, {}, lambda: self.clocks > 0)
+        self.announcer = Announcer(self, {}, lambda: self.clocks > 0, [self.clock_taker])
+
+    def take(self):
+        """Take the newest /clock, if one came since the last take."""
+        for data in self.clock_taker.take():
+            self._on_clock(data)
+
+    def destroy_node(self):
+        """Destroy the /clock subscription, then the node."""
+        self.clock_taker.destroy()
+        return super().destroy_node()
 
     def _rows(self, k0, n):
         rows = np.empty((n, N_REF))
@@ -173,7 +187,7 @@ class TrajectoryNode(Node):
 
 
 def _run(node, executor, stop):
-    spin_batched(executor, stop, lambda: node.clocks, BATCH_PERIOD)
+    spin_taking(executor, stop, node.take, BATCH_PERIOD)
 
 
 def _finish(node, code):

@@ -35,8 +35,7 @@ from operator import attrgetter
 
 import numpy as np
 
-from quad_sim.frames import O_QUAT, quat_to_euler
-from quad_sim.trajectories import N_REF_CTRL, R_A, R_DDPSI, R_DPSI, R_P, R_PSI, R_V
+from quad_sim.layout import N_REF_CTRL, O_QUAT, R_A, R_DDPSI, R_DPSI, R_P, R_PSI, R_V
 
 CDR_LE = b'\x00\x01'    # encapsulation of plain little-endian CDR
 _HEAD = 4               # encapsulation header bytes before the payload
@@ -300,6 +299,9 @@ def reference_array(points):
     """
     a = np.array([tr + (vel or _NO_TWIST) + (acc or _NO_TWIST)
                   for _, tr, vel, acc in points]).reshape(len(points), 19)
+    # numba's, imported here (once per reference chunk): a reader of stamps only, as the
+    # recorder, does not load numba (quad_sim.layout)
+    from quad_sim.frames import quat_to_euler
     r = np.zeros((len(points), N_REF_CTRL))
     r[:, R_P:R_P + 3] = a[:, 0:3]
     e = np.empty(3)

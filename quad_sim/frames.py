@@ -17,8 +17,7 @@ from numba import njit
 
 from quad_sim.model import MODEL_FULL, PHI, PSI, THETA, VX, WX
 
-O_POS, O_QUAT, O_VEL, O_RATE = 0, 3, 7, 10
-N_ODOM = 13
+from quad_sim.layout import N_ODOM, O_POS, O_QUAT, O_RATE, O_VEL  # noqa: F401 (the layout)
 
 
 @njit(cache=True, error_model='numpy', inline='always')

@@ -23,9 +23,8 @@ from numba import njit
 
 from quad_sim.dispatch import int_dispatch
 
-R_P, R_V, R_A, R_PSI, R_DPSI, R_DDPSI, R_J, R_S = 0, 3, 6, 9, 10, 11, 12, 15
-N_REF = 18
-N_REF_CTRL = 12
+from quad_sim.layout import (N_REF, N_REF_CTRL, R_A, R_DDPSI, R_DPSI, R_J,  # noqa: F401
+                             R_P, R_PSI, R_S, R_V)
 # |shape parameter| bound (as trajectory_generator's parameter ranges): keeps the reference and
 # its derivatives up to amp omega^4 finite
 SHAPE_LIMIT = 1e6

@@ -7,6 +7,7 @@ Benchmark of the lockstep simulation, printed in one run:
     python -m quad_bsmc.apps.bench --part startstop  # only (4)
     python -m quad_bsmc.apps.bench --part retune     # only (5)
     python -m quad_bsmc.apps.bench --part help       # only (6)
+    python -m quad_bsmc.apps.bench --part cpu        # only (7)
 
 Figures: (1) the core closed loop (plant + BSMC at 1 kHz, quad_bsmc.closed_loop.run_loop) on
 the 50 s circle, in steps/s and us/step, numba compilation excluded (warmed up first); (2)
@@ -26,7 +27,9 @@ circle without and with ten `quad_param set` calls during the flight, through th
 parameter relay and with --direct (each call a DDS participant of its own), the loop under
 SCHED_FIFO (config/realtime.yaml) and then under the normal scheduler; (6) every node's
 `--help` as a process (target: under 2 s), against a bare interpreter started in the same run
-(`python -c pass`).
+(`python -c pass`); (7) the CPU of every node during a 30 s circle in lockstep and in real
+time (quad_bsmc.apps.bench_cpu): each one's share of a core and CPU time per step, and the
+share of the machine's cores left idle.
 
 The graph runs with ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST unless the caller set it, on its
 own ROS_DOMAIN_ID (--domain-id, default 100 + pid % 100), with the bag in a temporary
@@ -47,6 +50,7 @@ import time
 import numpy as np
 
 from quad_bsmc import closed_loop
+from quad_bsmc.apps.bench_cpu import graph_cpu, print_cpu
 from quad_bsmc.apps.bench_pingpong import round_trip
 from quad_bsmc.apps.bench_retune import print_retune, retune_run
 from quad_bsmc import control_core as cc
@@ -230,11 +234,12 @@ def main(argv=None):
                     help='runs of each part; the best is printed (default 1)')
     ap.add_argument('--domain-id', type=int, default=100 + os.getpid() % 100,
                     help='ROS_DOMAIN_ID of the graph run (default 100 + pid %% 100)')
-    ap.add_argument('--part', choices=('all', 'step', 'startstop', 'retune', 'help'),
+    ap.add_argument('--part', choices=('all', 'step', 'startstop', 'retune', 'help', 'cpu'),
                     default='all',
                     help='all figures (default), only the graph step against the ping-pong '
                     'floor, only the start and stop of a short run, only the real-time '
-                    "flight with and without quad_param calls, or only the nodes' --help")
+                    "flight with and without quad_param calls, only the nodes' --help, or "
+                    "only the nodes' CPU")
     args = ap.parse_args(sys.argv[1:] if argv is None else argv)
     if not 0 <= args.domain_id <= 232 or args.duration <= 0 or args.repeat < 1:
         ap.error('need 0 <= --domain-id <= 232, --duration > 0 and --repeat >= 1')
@@ -245,6 +250,8 @@ def main(argv=None):
         return retune_part(args.domain_id)
     if args.part == 'help':
         return help_part(args.repeat)
+    if args.part == 'cpu':
+        return cpu_part(args.domain_id, dt)
     if args.part == 'all':
         core_rate, core_cpu, core_steps = bench_core(args.repeat)
         print(f'core closed loop (plant + BSMC, {1 / dt:g} Hz, {SCENARIO} '
@@ -276,7 +283,19 @@ def main(argv=None):
     print(f'ratio core / graph: {core_rate / graph_rate:,.0f}x (a step through the graph '
           f'takes {core_rate / graph_rate:,.0f} times the in-process step)')
     return (startstop_part(args.domain_id) or retune_part(args.domain_id)
-            or help_part(args.repeat))
+            or help_part(args.repeat) or cpu_part(args.domain_id, dt))
+
+
+def cpu_part(domain_id, dt, duration=30.0):
+    """Print every node's CPU in a lockstep and in a real-time circle; return the exit code."""
+    for realtime in (False, True):
+        try:
+            rtf, wall, steps, used = graph_cpu(duration, domain_id, dt, realtime)
+        except (RuntimeError, subprocess.SubprocessError) as exc:
+            print(f'CPU: failed: {exc}', file=sys.stderr)
+            return 1
+        print_cpu('real time' if realtime else 'lockstep', rtf, wall, steps, used)
+    return 0
 
 
 def help_part(repeat):

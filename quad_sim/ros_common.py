@@ -239,15 +239,14 @@ class Taker:
 
 def spin_taking(executor, stop, take, period):
     """
-    Until the StopFlag is set or the context shuts down: call take() (which drains the
+    Until the StopFlag is set or the executor's context shuts down: call take() (which drains the
     node's Takers), then serve the executor's events (services, timers) as they come for
     period [s] of wall time, so the process wakes up once per burst of messages, not once
     per message, and a service request is answered at once.
     """
     import time
-
-    import rclpy
-    while not stop.is_set and rclpy.ok():
+    context = executor.context
+    while not stop.is_set and context.ok():
         take()
         end = time.monotonic() + period
         while not stop.is_set:

@@ -210,6 +210,8 @@ class Graph:
         self.logs = {n: [] for n in NODES}
         self.peak_rss_kib = {}
         self.recorder_stopping = None  # the line bag_recorder printed when it got a signal
+        self.landed = False   # plant_sim said it flew every step (its done line; steps_flown)
+        self.interrupted = set()   # the nodes sent SIGINT (interrupt)
         self.shm = {n: set() for n in NODES}  # Fast DDS files each node uses (shm_of)
         self._shm_noted = -math.inf
         self._echo = threading.Lock()
@@ -243,6 +245,9 @@ class Graph:
             self.logs[name].append(line)
             if name == 'bag_recorder' and line.startswith(RECORDER_STOPPING):
                 self.recorder_stopping = line
+            if name == 'plant_sim' and not self.landed and steps_flown([line]) is not None:
+                self.landed = True
+                self.changed.set()
             if not self.quiet:
                 with self._echo:  # one write per line: the nodes' lines never interleave
                     sys.stderr.write(f'[{self.labels[name]}] {line}\n')
@@ -325,10 +330,10 @@ class Graph:
         """
         Return (name, exit code or None) of a node other than plant_sim that exited (with any
         code: they all run until stopped) or, for bag_recorder, announced it is stopping;
-        None while they all run.
+        None while they all run. A node asked to stop (interrupt) did not end early.
         """
         for n in self.procs:
-            if n == 'plant_sim':
+            if n == 'plant_sim' or n in self.interrupted:
                 continue
             rc = self.poll(n)
             if rc is not None:
@@ -365,13 +370,7 @@ class Graph:
         now instead of waiting for the SIGKILL), wait, SIGKILL what is still there.
         """
         names = [n for n in names if n in self.procs]
-        for n in names:
-            if self.poll(n) is None:
-                try:
-                    os.killpg(self.procs[n].pid, signal.SIGINT)
-                    os.killpg(self.procs[n].pid, signal.SIGCONT)
-                except ProcessLookupError:   # it exited meanwhile
-                    pass
+        self.interrupt(names)
         end = time.monotonic() + timeout
         for n in names:
             while self.poll(n) is None and time.monotonic() < end:
@@ -383,6 +382,17 @@ class Graph:
                     pass
                 while self.poll(n) is None:
                     time.sleep(0.01)
+
+    def interrupt(self, names):
+        """SIGINT (and SIGCONT) the named processes that run and were not sent it yet."""
+        for n in names:
+            if n in self.procs and n not in self.interrupted and self.poll(n) is None:
+                self.interrupted.add(n)
+                try:
+                    os.killpg(self.procs[n].pid, signal.SIGINT)
+                    os.killpg(self.procs[n].pid, signal.SIGCONT)
+                except ProcessLookupError:   # it exited meanwhile
+                    pass
 
     def stop_all(self):
         """
@@ -526,6 +536,13 @@ def run_graph(run, node_params, bag_path, domain_id=None, quiet=False, commands=
                 message = (f'interrupted by {signal_name(stopping["sig"])}: stopped every '
                            'node, the bag is kept')
                 break
+            if graph.landed:
+                # the plant flew every step and its publishers were acknowledged (its done
+                # line comes after its flush): the controller and the generator have nothing
+                # left to do and stop while the plant's process ends, not after (measured: the
+                # plant's teardown and the supervisor's poll were 0.1-0.15 s of the 0.45-0.6 s
+                # from the last step to the bag closed)
+                graph.interrupt(['bsmc_controller', 'trajectory_generator'])
             rc = graph.poll('plant_sim')
             if rc is not None:
                 if rc == EXIT_DIVERGED:

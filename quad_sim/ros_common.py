@@ -237,6 +237,37 @@ class Taker:
         self.handle.destroy_when_not_in_use()
 
 
+class Takers:
+    """A node's Takers, each with the callback its messages go to: take() drains them in the
+    order they were added, destroy() destroys them (call it before the node's own)."""
+
+    def __init__(self):
+        """No Taker yet."""
+        self.pairs = []   # (Taker, callback(serialized bytes))
+
+    @property
+    def takers(self):
+        """Return the Takers, in order."""
+        return [t for t, _ in self.pairs]
+
+    def add(self, taker, callback):
+        """Add a Taker whose messages go to callback, one call each."""
+        self.pairs.append((taker, callback))
+        return taker
+
+    def take(self):
+        """Hand every message held to its callback, Taker by Taker."""
+        for taker, callback in self.pairs:
+            for data in taker.take():
+                callback(data)
+
+    def destroy(self):
+        """Destroy every Taker (idempotent)."""
+        for taker, _ in self.pairs:
+            taker.destroy()
+        self.pairs = []
+
+
 def spin_taking(executor, stop, take, period):
     """
     Until the StopFlag is set or the executor's context shuts down: call take() (which drains the

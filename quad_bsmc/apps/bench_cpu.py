@@ -22,7 +22,7 @@ from quad_sim.cli import STEP0_LINE
 
 SETTLE = 2.0   # [s] wall time after step 0 before the window opens (start-up transients)
 _RTF = re.compile(r'real-time factor ([\d.]+)')
-_TICK = os.sysconf('SC_CLK_TCK') if hasattr(os, 'sysconf') else 100
+_TICK = os.sysconf('SC_CLK_TCK')   # [1/s] the unit of /proc/PID/stat's CPU times
 
 
 def _cpu(pid):
@@ -78,6 +78,9 @@ def graph_cpu(duration, domain_id, dt, realtime=False):
         kids = _children(p.pid)
         a = {pid: _cpu(pid) for pid in kids}
         t_a = time.monotonic()
+        # half of what is left of the flight after SETTLE at each end: in lockstep, of the
+        # flight's length at 3x real time (a faster graph shortens the window's margin; a
+        # plant gone before its end fails the run below)
         time.sleep(max(0.5, duration / (1.0 if realtime else 3.0) - 2 * SETTLE) / 2)
         b = {pid: _cpu(pid) for pid in kids}
         wall = time.monotonic() - t_a

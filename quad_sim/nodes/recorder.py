@@ -38,7 +38,7 @@ from quad_sim.nodes.recorder_spec import (CLOCK, LOG_TIME, NODE_NAME, REC_DEFAUL
 from quad_sim.readiness import Announcer
 from quad_sim.ros_common import (current_values, DATA_QOS, declare_specs, deserialize_checked,
                                  LATCHED_QOS, message_class, run_node, SimTime, spin_taking,
-                                 Taker)
+                                 Taker, Takers)
 
 PARAMETER_EVENTS_QOS = QoSProfile(history=HistoryPolicy.KEEP_ALL,
                                   reliability=ReliabilityPolicy.RELIABLE,
@@ -78,13 +78,13 @@ class RecorderNode(Node):
         self.stop = None         # StopFlag, set by main()
         self.relay = None        # quad_sim.param_relay.ParamRelay, started by _make_node()
         self.last_rx_wall = time.monotonic()
-        # (Taker, write callback) of each recorded topic, taken in this order every burst
-        self.takers = []
+        # each recorded topic, written by its callback, taken in this order every burst
+        self.takers = Takers()
         for name, mtype, qos, rule in TOPICS:
             full = self.resolve_topic_name(name)
             cid = self.writer.add_topic(full, mtype, qos_profile_yaml(qos))
-            self.takers.append((Taker(self, message_class(mtype), name, qos),
-                                self._make_cb(cid, full, rule)))
+            self.takers.add(Taker(self, message_class(mtype), name, qos),
+                            self._make_cb(cid, full, rule))
         self.sim_time = SimTime(self)  # use_sim_time: fed from the /clock recording
         # readiness (quad_sim.readiness), until the first /clock: the graph's judge wants a
         # publisher of every topic it records that a node of the graph publishes; its own
@@ -94,19 +94,11 @@ class RecorderNode(Node):
         # late)
         self.announcer = Announcer(self, {f'sub {self.resolve_topic_name("rotor_cmd")}': 1},
                                    lambda: self.writer.counts.get('/clock', 0) > 0,
-                                   [t for t, _ in self.takers])
-
-    def take(self):
-        """Write every message the subscriptions hold, topic by topic (TOPICS order)."""
-        for taker, cb in self.takers:
-            for data in taker.take():
-                cb(data)
+                                   self.takers.takers)
 
     def destroy_node(self):
         """Destroy the subscriptions, then the node."""
-        for taker, _ in self.takers:
-            taker.destroy()
-        self.takers = []
+        self.takers.destroy()
         return super().destroy_node()
 
     def _log_time(self, topic, rule, data):
@@ -168,9 +160,9 @@ class RecorderNode(Node):
         """
         end = time.monotonic() + self.drain_max
         while time.monotonic() < end and self.write_error is None:
-            self.take()
+            self.takers.take()
             if self.producers_gone():
-                self.take()
+                self.takers.take()
                 return
             if (time.monotonic() - self.last_rx_wall >= self.drain_time
                     and self.caught_up()):
@@ -179,7 +171,7 @@ class RecorderNode(Node):
 
     def producers_gone(self):
         """Return True if no publisher is left on any recorded topic but /parameter_events."""
-        return all(t.get_publisher_count() == 0 for t, _ in self.takers
+        return all(t.get_publisher_count() == 0 for t in self.takers.takers
                    if t.topic_name != '/parameter_events')
 
     def caught_up(self):
@@ -230,7 +222,7 @@ def _make_node(stop):
 def _run(node, executor, stop):
     """Record until stopped, then take what DDS still holds."""
     print(f'bag_recorder: recording to {node.bag_path}', flush=True)
-    spin_taking(executor, stop, node.take, BATCH_PERIOD)
+    spin_taking(executor, stop, node.takers.take, BATCH_PERIOD)
     if node.write_error is None:
         if stop.signum is not None:
             print(f'bag_recorder: stopping on {signal_name(stop.signum)}: taking what '

@@ -28,7 +28,7 @@ from quad_sim.nodes.trajectory_spec import NODE_NAME, TRAJ_SPECS, trajectory_def
 from quad_sim.readiness import Announcer
 from quad_sim.ros_common import (CdrTemplate, current_values, declare_specs,
                                  flush_publishers, LATCHED_QOS, recent_qos, run_node, set_stamp,
-                                 SimTime, spin_taking, Taker)
+                                 SimTime, spin_taking, Taker, Takers)
 from quad_sim.trajectories import N_REF, R_A, R_DDPSI, R_DPSI, R_P, R_PSI, R_V, TRAJ_PARAMS, \
     traj_eval, trajectory_array
 
@@ -86,9 +86,11 @@ class TrajectoryNode(Node):
         self.pub_path = self.create_publisher(Path, 'reference_path', LATCHED_QOS)
         # only the newest /clock, taken once per burst (BATCH_PERIOD; ros_common.Taker): the
         # ones between two bursts are overwritten in the middleware instead of each taken
-        # into a Python callback; measured (real-time 20 s circle): taking every /clock cost
-        # this process 104 us of CPU a step, 10 % of a core
-        self.clock_taker = Taker(self, Clock, '/clock', recent_qos(1))
+        # into a Python callback; measured (real-time 20 s circle): this process used 98-104
+        # us of CPU a step taking every /clock through the executor, 58-82 us so (most of it
+        # now the middleware receiving each /clock, which keep-last 1 does not spare)
+        self.takers = Takers()
+        clock = self.takers.add(Taker(self, Clock, '/clock', recent_qos(1)), self._on_clock)
         self.sim_time = SimTime(self)  # use_sim_time: fed from the subscription above
         self.next_k = 0
         self.chunks = 0
@@ -97,16 +99,11 @@ class TrajectoryNode(Node):
         self._chunk = self._chunk_template()
         self._publish_chunk()
         # readiness (quad_sim.readiness): no minimum of its own, until the first /clock
-        self.announcer = Announcer(self, {}, lambda: self.clocks > 0, [self.clock_taker])
-
-    def take(self):
-        """Take the newest /clock, if one came since the last take."""
-        for data in self.clock_taker.take():
-            self._on_clock(data)
+        self.announcer = Announcer(self, {}, lambda: self.clocks > 0, [clock])
 
     def destroy_node(self):
         """Destroy the /clock subscription, then the node."""
-        self.clock_taker.destroy()
+        self.takers.destroy()
         return super().destroy_node()
 
     def _rows(self, k0, n):
@@ -187,7 +184,7 @@ class TrajectoryNode(Node):
 
 
 def _run(node, executor, stop):
-    spin_taking(executor, stop, node.take, BATCH_PERIOD)
+    spin_taking(executor, stop, node.takers.take, BATCH_PERIOD)
 
 
 def _finish(node, code):

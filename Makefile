@@ -26,11 +26,15 @@ $(VENV)/.deps: requirements.txt | $(VENV)/bin/python
 	touch $@
 
 # numba's on-disk cache does not notice a change in a kernel another module calls, so a new
-# install starts from an empty cache.
+# install starts from an empty cache: its files (*.nbi, *.nbc) go, from $(NUMBA_CACHE_DIR) and
+# from the package's __pycache__ (where numba writes without NUMBA_CACHE_DIR). The bytecode pip
+# compiled stays: with PYTHONDONTWRITEBYTECODE=1 (set on the CI machines) nothing would write it
+# again, and every node process compiled the package's sources at start, 0.2-0.4 s of CPU each
+# (measured 2026-12-25, importing the four nodes' modules: 1.02-1.08 s without, 0.60-0.65 s with).
 $(VENV)/.installed: $(VENV)/.deps $(SOURCES)
 	$(PY) -m pip install -q --disable-pip-version-check --no-deps --force-reinstall .
 	rm -rf build quad_bsmc.egg-info $(NUMBA_CACHE_DIR)
-	find $(VENV)/lib -path '*site-packages/quad_*' -name '__pycache__' -prune -exec rm -rf {} +
+	find $(VENV)/lib -path '*site-packages/quad_*/__pycache__/*' -name '*.nb[ic]' -delete
 	touch $@
 
 demo: setup

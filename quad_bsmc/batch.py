@@ -22,7 +22,7 @@ from dataclasses import dataclass
 
 import numba
 import numpy as np
-from numba import njit, prange
+from numba import prange
 
 from quad_bsmc import control_core as cc
 from quad_bsmc.laws import GAIN_SHAPE
@@ -30,6 +30,7 @@ from quad_bsmc.run_setup import arrays, RunSetup
 from quad_sim import model as qm
 from quad_sim.disturbances import N_WIND, wind_eval
 from quad_sim.frames import N_ODOM, odom_to_state, state_to_odom, step_time, yaw_roundtrip
+from quad_sim.jit import njit
 from quad_sim.trajectories import N_REF, N_TRAJ_PARAMS, R_PSI, traj_eval
 
 # per-vehicle result row

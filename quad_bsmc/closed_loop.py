@@ -9,7 +9,6 @@ and the controller; both off, the loop is bit-identical to the ideal one.
 """
 
 import numpy as np
-from numba import njit
 
 from quad_bsmc import control_core as cc
 from quad_bsmc.record import Record
@@ -18,6 +17,7 @@ from quad_sim import model as qm
 from quad_sim import sensors
 from quad_sim.disturbances import wind_eval
 from quad_sim.frames import N_ODOM, odom_to_state, state_to_odom, step_time, yaw_roundtrip
+from quad_sim.jit import njit
 from quad_sim.trajectories import N_REF, R_PSI, traj_eval
 
 

@@ -21,11 +21,11 @@ see quad_sim.model.
 """
 
 import numpy as np
-from numba import njit
 
 from quad_bsmc.laws import (channel_law, estimator_reset, estimator_step, N_EST_PARAMS,
                             N_EST_STATE)
 from quad_bsmc.mixer import allocate_scalar
+from quad_sim.jit import njit
 from quad_sim.rotors import mix_scalar
 
 (C_LAW, C_MHAT, C_G, C_L, C_K, C_B, C_JR, C_IXX, C_IYY, C_IZZ, C_AX, C_AY, C_AZ, C_WMAX,

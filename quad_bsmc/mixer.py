@@ -9,7 +9,8 @@ array traffic); the array forms call them. Kernel conventions: see quad_sim.mode
 """
 
 import numpy as np
-from numba import njit
+
+from quad_sim.jit import njit
 
 ALLOC_CLIP = 0
 ALLOC_PRIORITIZED = 1

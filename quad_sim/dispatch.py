@@ -21,7 +21,7 @@ module: the Makefile empties the cache on every install.
 
 import keyword
 
-from numba import njit
+from quad_sim.jit import njit
 
 
 def int_dispatch(name, args, cases, fallback):

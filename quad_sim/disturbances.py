@@ -10,7 +10,8 @@ The model constants live in config/scenarios.yaml under wind_model.
 """
 
 import numpy as np
-from numba import njit
+
+from quad_sim.jit import njit
 
 N_WIND = 23
 WIND_KEYS = ('amplitude', 'frequency', 'phase', 'gust_width', 'gust_x', 'gust_y', 'gust_z')

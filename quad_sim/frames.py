@@ -12,9 +12,9 @@ The *_scalar forms return tuples (no allocation); the array forms call them. Ker
 conventions: see quad_sim.model.
 """
 
-import numpy as np
-from numba import njit
+import math
 
+from quad_sim.jit import njit
 from quad_sim.model import MODEL_FULL, PHI, PSI, THETA, VX, WX
 
 from quad_sim.layout import N_ODOM, O_POS, O_QUAT, O_RATE, O_VEL  # noqa: F401 (the layout)
@@ -23,9 +23,9 @@ from quad_sim.layout import N_ODOM, O_POS, O_QUAT, O_RATE, O_VEL  # noqa: F401 (
 @njit(cache=True, error_model='numpy', inline='always')
 def rotation_scalar(phi, theta, psi):
     """Return R = Rz(psi) Ry(theta) Rx(phi) as a row-major 9-tuple (r00, r01, ..., r22)."""
-    cf, sf = np.cos(phi), np.sin(phi)
-    ct, st = np.cos(theta), np.sin(theta)
-    cp, sp = np.cos(psi), np.sin(psi)
+    cf, sf = math.cos(phi), math.sin(phi)
+    ct, st = math.cos(theta), math.sin(theta)
+    cp, sp = math.cos(psi), math.sin(psi)
     return (cp * ct, cp * st * sf - sp * cf, cp * st * cf + sp * sf,
             sp * ct, sp * st * sf + cp * cf, sp * st * cf - cp * sf,
             -st, ct * sf, ct * cf)
@@ -56,8 +56,8 @@ def _quat_terms(cr, sr, cp, sp, cy, sy):
 @njit(cache=True, error_model='numpy', inline='always')
 def euler_to_quat_scalar(phi, theta, psi):
     """Return the quaternion (x, y, z, w) of ZYX Euler angles [rad] as a tuple."""
-    return _quat_terms(np.cos(0.5 * phi), np.sin(0.5 * phi), np.cos(0.5 * theta),
-                       np.sin(0.5 * theta), np.cos(0.5 * psi), np.sin(0.5 * psi))
+    return _quat_terms(math.cos(0.5 * phi), math.sin(0.5 * phi), math.cos(0.5 * theta),
+                       math.sin(0.5 * theta), math.cos(0.5 * psi), math.sin(0.5 * psi))
 
 
 @njit(cache=True, error_model='numpy', inline='always')
@@ -73,19 +73,19 @@ def euler_to_quat(phi, theta, psi, q_out):
 @njit(cache=True, error_model='numpy', inline='always')
 def _yaw_of_quat(qx, qy, qz, qw):
     """Return the ZYX yaw [rad] of a unit quaternion."""
-    return np.arctan2(2.0 * (qw * qz + qx * qy), 1.0 - 2.0 * (qy * qy + qz * qz))
+    return math.atan2(2.0 * (qw * qz + qx * qy), 1.0 - 2.0 * (qy * qy + qz * qz))
 
 
 @njit(cache=True, error_model='numpy', inline='always')
 def quat_to_euler_scalar(qx, qy, qz, qw):
     """Return the ZYX Euler angles (roll, pitch, yaw) [rad] of a unit quaternion."""
-    roll = np.arctan2(2.0 * (qw * qx + qy * qz), 1.0 - 2.0 * (qx * qx + qy * qy))
+    roll = math.atan2(2.0 * (qw * qx + qy * qz), 1.0 - 2.0 * (qx * qx + qy * qy))
     sp = 2.0 * (qw * qy - qz * qx)
     if sp > 1.0:
         sp = 1.0
     elif sp < -1.0:
         sp = -1.0
-    return roll, np.arcsin(sp), _yaw_of_quat(qx, qy, qz, qw)
+    return roll, math.asin(sp), _yaw_of_quat(qx, qy, qz, qw)
 
 
 @njit(cache=True, error_model='numpy', inline='always')
@@ -126,8 +126,8 @@ def state_to_odom(x, model, o_out):
             o_out[O_RATE + i] = x[WX + i]
     else:
         # cos/sin of phi and theta as in rotation_scalar (same calls, same values)
-        cf, sf = np.cos(phi), np.sin(phi)
-        ct, st = np.cos(theta), np.sin(theta)
+        cf, sf = math.cos(phi), math.sin(phi)
+        ct, st = math.cos(theta), math.sin(theta)
         o_out[O_RATE] = x[WX] - st * x[WX + 2]
         o_out[O_RATE + 1] = cf * x[WX + 1] + ct * sf * x[WX + 2]
         o_out[O_RATE + 2] = -sf * x[WX + 1] + ct * cf * x[WX + 2]
@@ -160,7 +160,7 @@ def yaw_roundtrip(psi):
     """Return yaw [rad] as recovered from its quaternion (what the reference message carries)."""
     # euler_to_quat(0, 0, psi) then the yaw of quat_to_euler, with cos(0) = 1 and sin(0) = 0
     # written out (exact), so only the yaw half-angle needs trigonometry
-    q = _quat_terms(1.0, 0.0, 1.0, 0.0, np.cos(0.5 * psi), np.sin(0.5 * psi))
+    q = _quat_terms(1.0, 0.0, 1.0, 0.0, math.cos(0.5 * psi), math.sin(0.5 * psi))
     return _yaw_of_quat(q[0], q[1], q[2], q[3])
 
 

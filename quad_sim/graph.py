@@ -35,6 +35,7 @@ from quad_sim import failsafe, realtime, recording, yaml_io
 from quad_sim.cli import (EXIT_DIVERGED, EXIT_FAIL, EXIT_OK, EXIT_SILENT, EXIT_USAGE,
                           GRAPH_NODES, ready_line, signal_name, STEP0_LINE, UsageError)
 from quad_sim.config import ConfigError, dds_env, nest
+from quad_sim.nodes.launch import PROCESS_ENV
 
 NODES = GRAPH_NODES
 MODULES = {
@@ -225,7 +226,10 @@ class Graph:
         cmd = (list(self.commands[name]) if name in self.commands
                else [sys.executable, '-m', MODULES[name]])
         cmd += ['--ros-args', '--params-file', self.params_path]
-        p = subprocess.Popen(cmd, env=self.env, stdout=subprocess.PIPE,
+        env = self.env
+        if name not in self.commands and PROCESS_ENV.get(name):
+            env = {**PROCESS_ENV[name], **env}
+        p = subprocess.Popen(cmd, env=env, stdout=subprocess.PIPE,
                              stderr=subprocess.STDOUT, start_new_session=True, text=True,
                              bufsize=1, pass_fds=self.keep_fds)
         self.procs[name] = p

@@ -31,8 +31,8 @@ this changes a result bit. No fastmath anywhere.
 from dataclasses import dataclass, fields
 
 import numpy as np
-from numba import njit
 
+from quad_sim.jit import njit
 from quad_sim.rotors import mix_scalar
 
 X, Y, Z, VX, VY, VZ, PHI, THETA, PSI, WX, WY, WZ = range(12)

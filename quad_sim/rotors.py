@@ -15,7 +15,7 @@ rotor 4 on +y_B, all at arm length l. Rotors 1 and 3 spin counter-clockwise seen
 numba-compiled, vehicle constants as scalars; kernel conventions: see quad_sim.model.
 """
 
-from numba import njit
+from quad_sim.jit import njit
 
 
 @njit(cache=True, error_model='numpy', inline='always')

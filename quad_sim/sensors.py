@@ -31,9 +31,9 @@ need one seed per thread).
 import math
 
 import numpy as np
-from numba import njit
 
 from quad_sim.frames import N_ODOM, O_RATE, state_to_odom
+from quad_sim.jit import njit
 from quad_sim.model import N_STATE, PHI, VX, WX, X
 
 NOISE_KEYS = ('pos_std', 'att_std', 'vel_std', 'rate_std')

@@ -16,12 +16,13 @@ trajectory_generator parameters trajectory.<name>) and its kernel:
 An unknown kind name is an error naming the known ones; an id no kind has gives NaN.
 """
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
-from numba import njit
 
 from quad_sim.dispatch import int_dispatch
+from quad_sim.jit import njit
 
 from quad_sim.layout import (N_REF, N_REF_CTRL, R_A, R_DDPSI, R_DPSI, R_J,  # noqa: F401
                              R_P, R_PSI, R_S, R_V)
@@ -33,8 +34,8 @@ SHAPE_LIMIT = 1e6
 @njit(cache=True, error_model='numpy', inline='always')
 def _sin_derivs(amp, w, t, phase, out, axis):
     """Write amp*sin(w t + phase) and its four derivatives into the reference array."""
-    s = np.sin(w * t + phase)
-    c = np.cos(w * t + phase)
+    s = math.sin(w * t + phase)
+    c = math.cos(w * t + phase)
     out[R_P + axis] = amp * s
     out[R_V + axis] = amp * w * c
     out[R_A + axis] = -amp * w * w * s
@@ -55,7 +56,7 @@ def _setpoint(tp, t, out):
 def _circle(tp, t, out):
     """x = R sin wt, y = R cos wt at height z, yaw constant: (radius, omega, z, yaw)."""
     _sin_derivs(tp[0], tp[1], t, 0.0, out, 0)
-    _sin_derivs(tp[0], tp[1], t, 0.5 * np.pi, out, 1)
+    _sin_derivs(tp[0], tp[1], t, 0.5 * math.pi, out, 1)
     out[R_P + 2] = tp[2]
     out[R_PSI] = tp[3]
 
@@ -74,7 +75,7 @@ def _helix(tp, t, out):
     """x = R sin wt, y = R (1 - cos wt), z = vz t, yaw constant: (radius, omega, vz, yaw)."""
     _sin_derivs(tp[0], tp[1], t, 0.0, out, 0)
     # y = R (1 - cos wt) = R - R sin(wt + pi/2)
-    _sin_derivs(-tp[0], tp[1], t, 0.5 * np.pi, out, 1)
+    _sin_derivs(-tp[0], tp[1], t, 0.5 * math.pi, out, 1)
     out[R_P + 1] += tp[0]
     out[R_P + 2] = tp[2] * t
     out[R_V + 2] = tp[2]
@@ -85,7 +86,7 @@ def _helix(tp, t, out):
 def _unknown_kind(tp, t, out):
     """An id no kind has: a NaN reference, which the run's divergence test catches."""
     for i in range(N_REF):
-        out[i] = np.nan
+        out[i] = math.nan
 
 
 @dataclass(frozen=True)

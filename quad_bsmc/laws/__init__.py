@@ -21,13 +21,13 @@ the batch evaluator's gain shape, the suite's loops over the laws.
 from dataclasses import replace
 
 import numpy as np
-from numba import njit
 
 from quad_bsmc.laws import absmc, bsc, bsmc, hover_thrust, smc
 from quad_bsmc.laws.base import CHANNELS, Law
 from quad_sim.cli import did_you_mean
 from quad_sim.config import ConfigError
 from quad_sim.dispatch import int_dispatch
+from quad_sim.jit import njit
 
 
 def _by_id(what, lowest, check, entries):

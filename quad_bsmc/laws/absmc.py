@@ -36,12 +36,12 @@ estimate is always finite and inside [mass_min, mass_max].
 """
 
 import numpy as np
-from numba import njit
 
 from quad_bsmc.laws import bsmc
 from quad_bsmc.laws.base import Estimator, Knob, Law, pack_knobs
 from quad_bsmc.laws.force_model import (clip, DT_MAX, DT_MIN, interval_force, LIM_S, LIM_U1,
                                         LIM_VZ, LIM_Y, start_state)
+from quad_sim.jit import njit
 
 # state (offset i)
 A_MHAT = 0    # estimate [kg] (base.ESTIMATE)

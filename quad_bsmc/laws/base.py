@@ -30,7 +30,8 @@ may be fed through the option mass_estimator (quad_bsmc.hover_thrust):
 from dataclasses import dataclass
 
 import numpy as np
-from numba import njit
+
+from quad_sim.jit import njit
 
 CHANNELS = ('x', 'y', 'z', 'phi', 'theta', 'psi')   # rows of the gain array
 # unit of each channel's output ('{q}' in a gain's unit stands for it)

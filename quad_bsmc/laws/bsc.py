@@ -7,9 +7,8 @@ eps and cross_term_cancel do not apply; the switching term is 0, so U1_bar ('eq'
 unclipped U1.
 """
 
-from numba import njit
-
 from quad_bsmc.laws.base import Gain, Law
+from quad_sim.jit import njit
 
 C1, C2 = 0, 1     # columns of the gain array row
 

@@ -5,9 +5,8 @@ reaching law k1 sgn(s) + k2 s; 24 gains, four per channel (docs/MODEL.md 2.7).
     s = e1d + (c1 + lam) e1,  nu = chi_dd + (c1 + lam) e1d + k1 sigma(s) + k2 s  [+ e1]
 """
 
-from numba import njit
-
 from quad_bsmc.laws.base import Gain, Law, switch
+from quad_sim.jit import njit
 
 C1, LAM, K1, K2 = 0, 1, 2, 3     # columns of the gain array row
 

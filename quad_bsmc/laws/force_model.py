@@ -14,7 +14,8 @@ inline='always', no allocation): see quad_sim.model.
 """
 
 import numpy as np
-from numba import njit
+
+from quad_sim.jit import njit
 
 LIM_S = 1.0e4      # |s| clip [m/s]
 LIM_U1 = 1.0e6     # |U1| clip [N]

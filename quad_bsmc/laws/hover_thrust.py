@@ -28,11 +28,11 @@ always finite and inside [mass_min, mass_max].
 """
 
 import numpy as np
-from numba import njit
 
 from quad_bsmc.laws.base import Estimator, Knob, pack_knobs
 from quad_bsmc.laws.force_model import (clip, DT_MAX, DT_MIN, interval_force, LIM_U1, LIM_VZ,
                                         start_state)
+from quad_sim.jit import njit
 
 # state (offset i)
 H_M = 0        # mass estimate [kg] (base.ESTIMATE)

@@ -8,10 +8,9 @@ columns of lam and k1, the c1 and k2 columns of its rows stay zero, and the kern
 so SMC gives bit for bit what BSMC gives with c1 = k2 = 0.
 """
 
-from numba import njit
-
 from quad_bsmc.laws.base import Gain, Law
 from quad_bsmc.laws.bsmc import channel as bsmc_channel, K1, LAM
+from quad_sim.jit import njit
 
 GAINS = (
     Gain('lam', LAM, '1/s', 'surface slope: s = e1d + lam e1 (docs/MODEL.md 3)'),

@@ -6,6 +6,9 @@ with a tolerance from the difference formula's truncation and rounding errors.
 """
 
 import math
+import os
+import subprocess
+import sys
 
 import numpy as np
 import pytest
@@ -15,6 +18,7 @@ from hypothesis import strategies as st
 from quad_sim import frames
 from quad_sim import model as qm
 from quad_sim import trajectories as tr
+from quad_sim.nodes.launch import PROCESS_ENV
 
 # kind -> shape parameters: the scenario values of docs/MODEL.md 5 and a second, faster set
 SHAPES = [
@@ -276,3 +280,52 @@ def test_every_kind_evaluates_its_own_kernel(kind):
         spec.kernel(tp, t, own)
         got = ref_at(kid, tp, t)
         assert np.array_equal(got, own) and np.isfinite(got).all()
+
+
+# the reference rows and their yaw quaternions, as trajectory_generator computes them, written
+# to the file argv[1] as float64 bytes; argv[2] the kind, argv[3:] its shape values
+_ROWS_SCRIPT = """
+import sys
+import numpy as np
+from quad_sim import frames, trajectories as tr
+kind, tp = tr.trajectory_array(sys.argv[2], dict(zip(tr.TRAJ_PARAMS[sys.argv[2]],
+                                                     map(float, sys.argv[3:]))))
+rows, quats = np.empty((len(STEPS), tr.N_REF)), np.empty((len(STEPS), 4))
+for i, k in enumerate(STEPS):
+    tr.traj_eval(kind, tp, frames.step_time(k, DT_NS), rows[i])
+    frames.euler_to_quat(0.0, 0.0, rows[i, tr.R_PSI], quats[i])
+with open(sys.argv[1], 'wb') as f:
+    f.write(rows.tobytes() + quats.tobytes())
+print('numba' in sys.modules)
+"""
+_STEPS = 'STEPS = list(range(0, 200001, 97)) + [10 ** 9 + 7]\nDT_NS = 1000000\n'
+
+
+@pytest.mark.parametrize('kind', [k.name for k in tr.KINDS])
+def test_generator_rows_are_the_compiled_ones_to_the_bit(kind, tmp_path):
+    """trajectory_generator's process runs the kernels as Python (PROCESS_ENV, quad_sim.jit):
+    its reference rows and yaw quaternions, 2,000 step times over 200 s and one at 11.6
+    days, equal this process's compiled ones bit for bit (the graph equals the in-process
+    run only so), and it imported no numba."""
+    spec = tr.BY_NAME[kind]
+    vals = [str(0.4 + 0.35 * i) for i in range(len(spec.params))]
+    env = {**os.environ, **PROCESS_ENV['trajectory_generator']}
+    script = _STEPS + _ROWS_SCRIPT
+    out = tmp_path / 'rows.bin'
+    res = subprocess.run([sys.executable, '-P', '-c', script, str(out), kind] + vals, env=env,
+                         capture_output=True, text=True, timeout=120)
+    assert res.returncode == 0, res.stderr
+    assert res.stdout.strip() == 'False', 'numba was imported'
+    assert env['NUMBA_DISABLE_JIT'] == '1' and tr.traj_eval.__class__.__name__ == 'CPUDispatcher'
+    ns = {}
+    exec(_STEPS, ns)
+    steps = ns['STEPS']
+    kid, tp = tr.trajectory_array(kind, dict(zip(tr.TRAJ_PARAMS[kind], map(float, vals))))
+    rows, quats = np.empty((len(steps), tr.N_REF)), np.empty((len(steps), 4))
+    for i, k in enumerate(steps):
+        tr.traj_eval(kid, tp, frames.step_time(k, ns['DT_NS']), rows[i])
+        frames.euler_to_quat(0.0, 0.0, rows[i, tr.R_PSI], quats[i])
+    got = np.frombuffer(out.read_bytes(), dtype=np.uint64)
+    want = np.concatenate([rows.ravel(), quats.ravel()]).view(np.uint64)
+    assert got.shape == want.shape
+    assert np.array_equal(got, want), f'{np.count_nonzero(got != want)} values differ'

@@ -16,9 +16,18 @@ source of the setting, a .numba_config.yaml in the working directory, is not rea
 A kernel meant to run both ways keeps to what plain Python computes bit for bit as numba
 does: the math module's functions on floats (numba lowers math.sin and np.sin of a float to the
 same libm call; NumPy's own loops may use other approximations), array indexing, + - * /.
+
+With numba, its probe for BLAS does not import SciPy (_NoBlasProbe). When numba sets up its CPU
+target, numba.np.arraymath imports scipy.linalg only to record whether np.correlate and
+np.convolve may call BLAS (arraymath._HAVE_BLAS); that import is 0.34-0.35 s of CPU here
+(measured 2026-12-25, after numpy and numba), in every process that runs a kernel, plant_sim
+and bsmc_controller among them while the graph starts. The kernels are scalar loops and call
+neither function; np.dot and np.linalg still work, as numba imports SciPy for them when one is
+compiled. The probe is refused in every process, so all of them compile the same code.
 """
 
 import os
+import sys
 
 
 def _disabled():
@@ -30,7 +39,27 @@ def _disabled():
 
 JIT = not _disabled()   # False: the kernels run as Python and numba is not imported
 
+
+
+class _NoBlasProbe:
+    """
+    A meta path finder refusing scipy.linalg while numba.np.arraymath runs its module code
+    (before it has set _HAVE_BLAS), and nothing else: numba's probe then finds no BLAS.
+    """
+
+    @staticmethod
+    def find_spec(name, path=None, target=None):
+        if name == 'scipy.linalg':
+            mod = sys.modules.get('numba.np.arraymath')
+            if mod is not None and not hasattr(mod, '_HAVE_BLAS'):
+                raise ModuleNotFoundError('scipy.linalg: not for numba\'s BLAS probe '
+                                          '(quad_sim.jit)', name=name)
+        return None
+
+
 if JIT:
+    if not any(isinstance(f, _NoBlasProbe) for f in sys.meta_path):
+        sys.meta_path.insert(0, _NoBlasProbe())
     from numba import njit   # noqa: F401  (re-exported: every kernel module's decorator)
 else:
     def njit(*args, **options):

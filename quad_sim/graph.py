@@ -35,6 +35,7 @@ from quad_sim import failsafe, realtime, recording, yaml_io
 from quad_sim.cli import (EXIT_DIVERGED, EXIT_FAIL, EXIT_OK, EXIT_SILENT, EXIT_USAGE,
                           GRAPH_NODES, ready_line, signal_name, STEP0_LINE, UsageError)
 from quad_sim.config import ConfigError, dds_env, nest
+from quad_sim.dds_shm import remove_orphan_shm, shm_of
 from quad_sim.nodes.launch import PROCESS_ENV
 
 NODES = GRAPH_NODES
@@ -77,87 +78,7 @@ RECORDER_STOPPING = 'bag_recorder: stopping'  # what bag_recorder prints when it
 # killed: a CI run saw it spin 15 min there, in Fast DDS's DomainParticipant::set_listener
 # (gdb), the other nodes stopped, and quad_bringup waited for it until the test killed it
 EXIT_AFTER_DONE = STOP_TIMEOUT
-SHM_DIR = '/dev/shm'          # where Fast DDS keeps its shared-memory segments and ports
 SHM_NOTE_PERIOD = 1.0         # [s] wall time between looks at the files each node uses
-
-
-def _shm_files(pid):
-    """
-    Return (mapped, open): the names of the files under SHM_DIR a process maps and those it
-    holds open (what of /proc/PID it could read; empty sets for a process that is gone).
-    """
-    prefix = SHM_DIR + '/'
-    mapped, held = set(), set()
-    try:
-        with open(f'/proc/{pid}/maps', encoding='utf-8', errors='replace') as f:
-            for line in f:
-                i = line.find(prefix)
-                if i >= 0:
-                    mapped.add(line[i + len(prefix):].split()[0])
-        fds = os.listdir(f'/proc/{pid}/fd')
-    except OSError:
-        return mapped, held
-    for fd in fds:
-        try:
-            target = os.readlink(f'/proc/{pid}/fd/{fd}')
-        except OSError:
-            continue
-        if target.startswith(prefix):
-            held.add(target[len(prefix):])
-    return mapped, held
-
-
-def shm_of(pid):
-    """
-    Return the names of the Fast DDS shared-memory files under SHM_DIR a process uses: the
-    segments and ports it maps, those whose lock file <name>_el it holds open (it owns them),
-    with the lock files and the ports' semaphores.
-
-    A process killed by a signal removes none of them, and the ports of the others it had
-    open are not removed by their owners either; bringup does (remove_orphan_shm).
-    """
-    mapped, held = _shm_files(pid)
-    out = {n for n in mapped if n.startswith('fastrtps_')}
-    out |= {n[:-len('_el')] for n in held if n.startswith('fastrtps_') and n.endswith('_el')}
-    return _with_companions(out)
-
-
-def _with_companions(names):
-    """Return names with the lock file of each segment or port and the semaphore of each port
-    (a port's semaphore is not kept mapped; it is in use while its port is)."""
-    out = set(names)
-    for n in names:
-        if n.startswith('fastrtps_') and not n.endswith('_el'):
-            out.add(n + '_el')
-            if n.startswith('fastrtps_port'):
-                out.add(f'sem.{n}_mutex')
-    return out
-
-
-def shm_in_use():
-    """Return the names of the files under SHM_DIR that a live process maps or holds open,
-    with their companions (_with_companions)."""
-    used = set()
-    for pid in os.listdir('/proc'):
-        if pid.isdigit():
-            mapped, held = _shm_files(pid)
-            used |= mapped | held
-    return _with_companions(used)
-
-
-def remove_orphan_shm(names):
-    """Remove those of the SHM_DIR files names that no live process uses; return them."""
-    if not names or not os.path.isdir('/proc'):
-        return []
-    used = shm_in_use()
-    removed = []
-    for name in sorted(set(names) - used):
-        try:
-            os.remove(os.path.join(SHM_DIR, name))
-            removed.append(name)
-        except OSError:
-            pass
-    return removed
 
 
 def write_params(path, node_params, bag_path, shared=None):

@@ -256,7 +256,7 @@ def bag_metrics(bag):
 def failsafe_of(info):
     """
     Return {'failsafe_events': [{'t' [s], 'phase'}], 'stale_commands': int} of a run's
-    run_info.yaml dict (quad_sim.graph.failsafe_of), each None where it is not recorded (a
+    run_info.yaml dict (quad_sim.failsafe.failsafe_of), each None where it is not recorded (a
     bag without run_info.yaml, a plant killed before its last line).
     """
     return {'failsafe_events': info.get('failsafe_events'),

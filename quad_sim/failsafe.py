@@ -61,6 +61,26 @@ def parse_stale(line):
     return int(m.group(1)) if m else None
 
 
+def failsafe_of(plant_lines):
+    """
+    Return what plant_sim's log says of its failsafe (event_line, parse_stale):
+    'failsafe_events', [{'t': [s] simulated, 'phase': 'hold', 'descent' or 'nominal'
+    (commands back)}], and 'stale_commands' (int: answers not applied) when the plant said it
+    (its last line; not when it was killed).
+    """
+    out = {'failsafe_events': []}
+    for line in plant_lines:
+        ev = parse_event(line)
+        if ev is not None:
+            out['failsafe_events'].append({'t': ev[0], 'phase': ev[1]})
+    for line in reversed(plant_lines):
+        n = parse_stale(line)
+        if n is not None:
+            out['stale_commands'] = n
+            break
+    return out
+
+
 class Failsafe:
     """Decide each real-time step's rotor speeds from the age of the latest fresh command."""
 

@@ -537,7 +537,7 @@ def run_graph(run, node_params, bag_path, domain_id=None, quiet=False, commands=
         steps = steps_flown(graph.logs['plant_sim'])
         if steps is not None:
             info['steps'] = steps
-        info.update(failsafe_of(graph.logs['plant_sim']))
+        info.update(failsafe.failsafe_of(graph.logs['plant_sim']))
         if graph.scheduling:   # here, for every return: the DDS listeners' is set at step 0
             info['scheduling'] = dict(graph.scheduling)
         for s, h in old.items():
@@ -546,6 +546,7 @@ def run_graph(run, node_params, bag_path, domain_id=None, quiet=False, commands=
             rec = graph.procs.get('bag_recorder')
             rec_rc = rec.returncode if rec is not None else None
             if rec_rc not in (None, 0):
+                from quad_sim.bag import recover_note
                 info['recovered'] = recover_note(bag_path)
             os.replace(params_path, os.path.join(bag_path, 'run_params.yaml'))
             with open(os.path.join(bag_path, 'run_info.yaml'), 'w', encoding='utf-8') as f:
@@ -566,44 +567,3 @@ def steps_flown(plant_lines):
         if sep and rest.split(' ', 1)[0].isdigit():
             return int(rest.split(' ', 1)[0])
     return None
-
-
-def failsafe_of(plant_lines):
-    """
-    Return what plant_sim's log says of its failsafe (quad_sim.failsafe): 'failsafe_events',
-    [{'t': [s] simulated, 'phase': 'hold', 'descent' or 'nominal' (commands back)}], and
-    'stale_commands' (int: answers not applied) when the plant said it (its last line; not
-    when it was killed).
-    """
-    out = {'failsafe_events': []}
-    for line in plant_lines:
-        ev = failsafe.parse_event(line)
-        if ev is not None:
-            out['failsafe_events'].append({'t': ev[0], 'phase': ev[1]})
-    for line in reversed(plant_lines):
-        n = failsafe.parse_stale(line)
-        if n is not None:
-            out['stale_commands'] = n
-            break
-    return out
-
-
-def recover_note(bag_path):
-    """
-    Rewrite a bag its recorder did not close (killed, or a failed disk write) into a complete
-    one (quad_sim.bag.recover_bag); return the one line saying what was kept.
-    """
-    from quad_sim.bag import BagError, recover_bag
-    try:
-        rep = recover_bag(bag_path)
-    except BagError as exc:
-        return f'the bag was not closed and cannot be recovered here: {exc}'
-    if not rep.damaged:
-        return f'the bag was complete: {rep.messages} messages'
-    dropped = (f', {rep.lost_bytes} bytes of an unfinished chunk dropped' if rep.lost_bytes
-               else '')
-    return (f'the bag was not closed: recovered {rep.messages} messages up to '
-            f't = {rep.end_ns * 1e-9:.3f} s (log time){dropped}; later messages were lost '
-            'with the recorder')
-
-

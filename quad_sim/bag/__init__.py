@@ -18,14 +18,15 @@ complete bag that every reader opens.
 Modules, each using only those before it: ``errors`` (BagError), ``definitions`` (message
 definitions and type hashes), ``metadata`` (QoS YAML, metadata.yaml), ``writer``
 (BagWriter), ``chunk`` (one Chunk record read, checked and walked), ``scan`` (validating one
-MCAP file), ``reader`` (BagReader), ``recovery`` (write_metadata, recover_bag).
+MCAP file), ``reader`` (BagReader), ``recovery`` (write_metadata, recover_bag,
+recover_note).
 """
 
 from quad_sim.bag.definitions import message_definition, type_description_hash
 from quad_sim.bag.errors import BagError
 from quad_sim.bag.metadata import qos_profile_yaml
 from quad_sim.bag.reader import BagReader
-from quad_sim.bag.recovery import recover_bag, RecoveryReport, write_metadata
+from quad_sim.bag.recovery import recover_bag, recover_note, RecoveryReport, write_metadata
 from quad_sim.bag.writer import BagWriter
 
 __all__ = [
@@ -36,6 +37,7 @@ __all__ = [
     'message_definition',
     'qos_profile_yaml',
     'recover_bag',
+    'recover_note',
     'type_description_hash',
     'write_metadata',
 ]

@@ -110,3 +110,21 @@ def recover_bag(bag_dir, backup: bool = False) -> RecoveryReport:
     if not single:
         write_metadata(bag_dir)
     return report
+
+
+def recover_note(bag_path):
+    """
+    Rewrite a bag its recorder did not close (killed, or a failed disk write) into a complete
+    one (quad_sim.bag.recover_bag); return the one line saying what was kept.
+    """
+    try:
+        rep = recover_bag(bag_path)
+    except BagError as exc:
+        return f'the bag was not closed and cannot be recovered here: {exc}'
+    if not rep.damaged:
+        return f'the bag was complete: {rep.messages} messages'
+    dropped = (f', {rep.lost_bytes} bytes of an unfinished chunk dropped' if rep.lost_bytes
+               else '')
+    return (f'the bag was not closed: recovered {rep.messages} messages up to '
+            f't = {rep.end_ns * 1e-9:.3f} s (log time){dropped}; later messages were lost '
+            'with the recorder')

@@ -133,10 +133,10 @@ def test_zero_stale_and_grace():
 
 def test_logged_changes_are_read_back_for_run_info():
     """Every change the plant logs (failsafe.event_line, behind rclpy's prefix) is read back
-    by quad_sim.graph.failsafe_of with its time and phase, and the stale count from the
+    by quad_sim.failsafe.failsafe_of with its time and phase, and the stale count from the
     plant's last line ('done: ...' or 'stopped at ...'); other lines are ignored."""
     from quad_sim import failsafe as fs
-    from quad_sim.graph import failsafe_of
+    from quad_sim.failsafe import failsafe_of
     changes = [(3.452, (NOMINAL, HOLD)), (3.902, (HOLD, DESCENT)), (4.1, (DESCENT, NOMINAL)),
                (13.276, (NOMINAL, HOLD)), (13.3, (HOLD, NOMINAL))]
     lines = ['[INFO] [1.0] [plant_sim]: step 0 now: the graph is matched (0.2 s of waiting)']

@@ -117,6 +117,11 @@ def interruptible():
 
 
 STEP0_LINE = 'step 0 now'   # plant_sim's log line as its first step begins (quad_sim.graph)
+# A node process quad_sim.graph starts before its parameters are written (quad_sim.graph.
+# prestart) has PARAMS_GATE_ENV=1 in its environment: once its modules are imported, it waits
+# for PARAMS_GATE_LINE on its stdin before rclpy reads the params file (ros_common.init_ros).
+PARAMS_GATE_ENV = 'QUAD_SIM_PARAMS_GATE'
+PARAMS_GATE_LINE = 'parameters written'
 
 
 def ready_line(node):

@@ -33,7 +33,8 @@ import time
 
 from quad_sim import failsafe, realtime, recording, yaml_io
 from quad_sim.cli import (EXIT_DIVERGED, EXIT_FAIL, EXIT_OK, EXIT_SILENT, EXIT_USAGE,
-                          GRAPH_NODES, ready_line, signal_name, STEP0_LINE, UsageError)
+                          GRAPH_NODES, PARAMS_GATE_ENV, PARAMS_GATE_LINE, ready_line,
+                          signal_name, STEP0_LINE, UsageError)
 from quad_sim.config import ConfigError, dds_env, nest
 from quad_sim.dds_shm import remove_orphan_shm, shm_of
 from quad_sim.nodes.launch import PROCESS_ENV
@@ -112,7 +113,8 @@ def command_label(argv):
 class Graph:
     """The four processes, started and stopped together."""
 
-    def __init__(self, params_path, env, quiet, commands=None, keep_fds=(), fifo=None):
+    def __init__(self, params_path, env, quiet, commands=None, keep_fds=(), fifo=None,
+                 gated=False):
         """
         Prepare (nothing starts yet).
 
@@ -120,7 +122,10 @@ class Graph:
         :param keep_fds: file descriptors every node inherits (a ROS domain's lock,
             quad_sim.domains: held as long as a node lives)
         :param fifo: node name -> the SCHED_FIFO priority its process gets (quad_sim.realtime)
+        :param gated: the nodes start before params_path is written and wait for open_gate()
+            (prestart)
         """
+        self.gated = gated
         self.fifo = dict(fifo or {})
         self.scheduling = {}   # label -> 'SCHED_FIFO N', or 'normal: why it was refused'
         self.fifo_refused = {}  # label -> why the system refused SCHED_FIFO
@@ -150,9 +155,12 @@ class Graph:
         env = self.env
         if name not in self.commands and PROCESS_ENV.get(name):
             env = {**PROCESS_ENV[name], **env}
+        if self.gated:
+            env = dict(env, **{PARAMS_GATE_ENV: '1'})
         p = subprocess.Popen(cmd, env=env, stdout=subprocess.PIPE,
                              stderr=subprocess.STDOUT, start_new_session=True, text=True,
-                             bufsize=1, pass_fds=self.keep_fds)
+                             bufsize=1, pass_fds=self.keep_fds,
+                             stdin=subprocess.PIPE if self.gated else None)
         self.procs[name] = p
         if name in self.fifo:
             # Popen returns once the child exec'd: it is importing, its threads are not made
@@ -211,6 +219,42 @@ class Graph:
                 p.returncode = os.waitstatus_to_exitcode(status)
                 self.peak_rss_kib[name] = ru.ru_maxrss
         return p.returncode
+
+    def open_gate(self):
+        """Tell the gated nodes that the params file is written (ros_common.wait_for_params).
+        A node that died meanwhile is noticed by the supervisor's checks."""
+        for p in self.procs.values():
+            if p.stdin is not None:
+                try:
+                    p.stdin.write(PARAMS_GATE_LINE + '\n')
+                    p.stdin.close()
+                except OSError:   # it ended: its exit is reported as any other
+                    pass
+        self.gated = False
+
+    def abort(self):
+        """
+        End gated nodes whose gate was never opened: they only imported modules (no ROS
+        entity, no file of theirs exists yet), so they are killed and reaped at once, and the
+        params file, if it was written, is removed (no node read it).
+        """
+        for name, p in self.procs.items():
+            if p.stdin is not None:
+                try:
+                    p.stdin.close()
+                except OSError:
+                    pass
+            if self.poll(name) is None:
+                try:
+                    os.killpg(p.pid, signal.SIGKILL)
+                except ProcessLookupError:
+                    pass
+                while self.poll(name) is None:
+                    time.sleep(0.01)
+        try:
+            os.remove(self.params_path)
+        except OSError:   # not written (no file, the folder unusable: the caller says so)
+            pass
 
     def wait_started(self, abort):
         """
@@ -401,8 +445,39 @@ def check_command(text, option='--controller-cmd'):
     return argv
 
 
+def prestart(bag_dir, lockstep, domain_id=None, quiet=False, localhost=False):
+    """
+    Start the package's four nodes before their parameters exist, for run_graph(graph=...):
+    each imports its modules, then waits at its gate (ros_common.wait_for_params) until
+    run_graph has written the params file. Return the Graph; abort() it if run_graph is not
+    called.
+
+    quad_bringup starts the nodes this way while it imports the laws and builds their
+    parameters: its 0.5 s of CPU before the first node started (numba's import, mostly;
+    measured 2026-12-25) kept the second core idle. The caller checks its input before (a bad one
+    starts nothing) where it can without those modules, after (abort()) where it cannot.
+
+    :param bag_dir: the folder of the bag (the params file is written there, as run_graph's)
+    :param lockstep: the run's mode (real time: the loop's nodes get SCHED_FIFO at start)
+    """
+    fifo = {}
+    if not lockstep:
+        prio = realtime.fifo_priority()
+        if prio:
+            fifo = {n: prio for n in realtime.LOOP_NODES}
+    params_path = os.path.join(os.path.abspath(bag_dir), f'.quad_bringup_{os.getpid()}.params.yaml')
+    graph = Graph(params_path, node_env(domain_id, localhost), quiet, fifo=fifo, gated=True)
+    try:
+        for n in START_ORDER:
+            graph.start(n)
+    except BaseException:
+        graph.abort()
+        raise
+    return graph
+
+
 def run_graph(run, node_params, bag_path, domain_id=None, quiet=False, commands=None,
-              shared=None, flying=None, keep_fds=(), localhost=False):
+              shared=None, flying=None, keep_fds=(), localhost=False, graph=None):
     """
     Run the graph; return (exit code, message, run info).
 
@@ -421,13 +496,22 @@ def run_graph(run, node_params, bag_path, domain_id=None, quiet=False, commands=
         its metric kernels there, which cost it 1 s after the run)
     :param keep_fds: file descriptors the nodes inherit (Graph)
     :param localhost: keep discovery on this machine whatever the environment says (node_env)
+    :param graph: the nodes prestart() started (their parameters written to its params file,
+        then their gate opened), or None to start them here; with it, domain_id, quiet,
+        localhost and the real-time priorities are prestart()'s and commands and keep_fds
+        must be empty
 
     Called from a thread other than the main one (a Dask worker's), it installs no signal
     handler (Python allows none there): the caller's process handles its signals.
     """
     info = dict(run, diverged=False)
     parent = os.path.dirname(os.path.abspath(bag_path))
-    params_path = os.path.join(parent, f'.{os.path.basename(bag_path)}.params.yaml')
+    early = graph is not None
+    if early and (commands or keep_fds):
+        graph.abort()
+        raise ValueError('run_graph: a prestarted graph runs the package\'s nodes only')
+    params_path = (graph.params_path if early else
+                   os.path.join(parent, f'.{os.path.basename(bag_path)}.params.yaml'))
     try:
         recording.check_bag_folder(parent, run['duration'])
         node_params = dict(node_params, plant_sim=dict(
@@ -439,10 +523,16 @@ def run_graph(run, node_params, bag_path, domain_id=None, quiet=False, commands=
             if prio:
                 fifo = {n: prio for n in realtime.LOOP_NODES if n not in (commands or {})}
     except (UsageError, ConfigError) as exc:
+        if early:
+            graph.abort()
         return EXIT_USAGE, str(exc), info
     except OSError as exc:
+        if early:
+            graph.abort()
         return EXIT_USAGE, f'{params_path}: cannot write: {exc.strerror or exc}', info
-    graph = Graph(params_path, node_env(domain_id, localhost), quiet, commands, keep_fds, fifo)
+    if not early:
+        graph = Graph(params_path, node_env(domain_id, localhost), quiet, commands, keep_fds,
+                      fifo)
     stopping = {'sig': None}
 
     def on_signal(signum, frame):
@@ -456,7 +546,9 @@ def run_graph(run, node_params, bag_path, domain_id=None, quiet=False, commands=
         # (quad_sim.readiness); the supervisor watches each node's start-up itself, so the
         # plant's own wait is as long as the supervisor's (a controller loading or compiling
         # its kernels on a busy machine is late, not silent)
-        for n in START_ORDER:
+        if early:
+            graph.open_gate()
+        for n in () if early else START_ORDER:
             if stopping['sig'] is None:
                 try:
                     graph.start(n)

@@ -15,7 +15,7 @@ from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescr
                                 ParameterType)
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
-from quad_sim.cli import ready_line
+from quad_sim.cli import EXIT_USAGE, PARAMS_GATE_ENV, PARAMS_GATE_LINE, ready_line
 
 # Lockstep data: reliable and keep-all, so no message the recorder needs is overwritten.
 DATA_QOS = QoSProfile(history=HistoryPolicy.KEEP_ALL, reliability=ReliabilityPolicy.RELIABLE,
@@ -223,8 +223,22 @@ def init_ros(args=None):
     import rclpy
     from rclpy.signals import SignalHandlerOptions
     ensure_env()
+    wait_for_params()
     rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
     return StopFlag()
+
+
+def wait_for_params():
+    """
+    In a process quad_sim.graph started before it wrote the parameters (PARAMS_GATE_ENV set:
+    quad_sim.graph.prestart), wait for its line on stdin; anything else (the supervisor ended
+    first: end of file) ends the process with EXIT_USAGE before any ROS entity exists.
+    """
+    if os.environ.get(PARAMS_GATE_ENV) != '1':
+        return
+    line = sys.stdin.readline()
+    if line.rstrip('\n') != PARAMS_GATE_LINE:
+        raise SystemExit(EXIT_USAGE)
 
 
 def spin_until_stopped(executor, stop, period=STOP_LOOK):

@@ -16,30 +16,38 @@ quad_bsmc.apps.suite.
 
 import datetime
 import os
+import signal
 import sys
+import threading
 import time
 
-from quad_bsmc.laws import LAWS
-from quad_bsmc.run_setup import node_params, run_of
-from quad_sim.cli import about, EXIT_FAIL, EXIT_USAGE, json_text, UsageError, UsageParser
-from quad_sim.config import ConfigError, load_param_file, VEHICLE_SPECS
-from quad_sim.graph import check_command, run_graph
-from quad_sim.scenarios import get_scenario
+from quad_sim.cli import about, EXIT_FAIL, EXIT_USAGE, help_requested, json_text, \
+    signal_name, UsageError, UsageParser
+from quad_sim.config import ConfigError
+from quad_sim.graph import check_command, EXIT_SIGNAL_BASE, prestart, run_graph
 
-# The metrics (quad_bsmc.analysis, metrics_table, quad_sim.bag) and the suites
-# (quad_bsmc.apps.suite) are imported where they are used, once the nodes are started: at the
-# top they cost 0.2 s of CPU before the nodes could start (importing this module took 0.71-0.96 s
-# with them, 0.54-0.79 s without, measured 2026-12-24), and step 0 waits for the nodes.
+# What needs numba (the laws, the scenarios, the parameter building: 0.45 s of CPU to import
+# numba here), the metrics (quad_bsmc.analysis, metrics_table, quad_sim.bag) and the suites
+# (quad_bsmc.apps.suite) are imported where they are used, once the nodes are starting
+# (quad_sim.graph.prestart): step 0 waits for the nodes, and this process's imports kept the
+# second core idle before they started (measured 2026-12-24 and 25).
 
 
-def parse_args(argv):
-    """Parse the command line."""
+def parse_args(argv, laws=True):
+    """
+    Parse the command line.
+
+    :param laws: check --law against the registry (which imports the laws' kernels); False:
+        any name, for main()'s first look before the nodes start (it parses again after)
+    """
+    if laws:
+        from quad_bsmc.laws import LAWS
     ap = UsageParser(
         prog='quad_bringup',
         description='Fly a scenario through the four-node ROS 2 graph, record it, print metrics.')
     ap.add_argument('--scenario', default='circle', help='scenario name (config/scenarios.yaml)')
-    ap.add_argument('--law', choices=tuple(LAWS), help='control law (default: the '
-                    "scenario's)")
+    ap.add_argument('--law', choices=tuple(LAWS) if laws else None,
+                    help="control law (default: the scenario's)")
     ap.add_argument('--mass', type=float, help='vehicle mass incl. payload [kg]')
     ap.add_argument('--wind', type=float, help='wind scale [-] (0 = calm, 1 = the paper bounds)')
     ap.add_argument('--duration', type=float, help='simulated time [s]')
@@ -85,6 +93,9 @@ def build_run(args):
 
     :raises ConfigError: one line naming the file or option and the problem
     """
+    from quad_bsmc.run_setup import node_params
+    from quad_sim.config import load_param_file
+    from quad_sim.scenarios import get_scenario
     scn = get_scenario(args.scenario)
     for opt, val, lo, hi in (('--mass', args.mass, 0.05, 100.0),
                              ('--wind', args.wind, 0.0, 10.0),
@@ -115,6 +126,7 @@ def own_controller(args, node_params):
 
     :raises UsageError: a bad command, or an option that is bsmc_controller's
     """
+    from quad_sim.config import VEHICLE_SPECS
     if args.controller_cmd is None:
         return None, None
     for opt, val, why in (
@@ -136,39 +148,92 @@ def _load_kernels():
     load_kernels()
 
 
+def _bad(text):
+    print(f'quad_bringup: {text}', file=sys.stderr)
+    return EXIT_USAGE
+
+
+class _Stopped(BaseException):
+    """SIGINT or SIGTERM while the nodes wait for their parameters (args[0]: the signal)."""
+
+
+def _on_signal(signum, frame):
+    raise _Stopped(signum)
+
+
 def main(argv=None):
     """Run quad_bringup."""
-    args = parse_args(sys.argv[1:] if argv is None else argv)
+    argv = sys.argv[1:] if argv is None else argv
+    # --help lists the laws; otherwise --law is checked once the nodes are starting
+    args = parse_args(argv, laws=help_requested(['quad_bringup'] + list(argv)))
     if args.scheduler is not None and not args.suite:
-        print('quad_bringup: --scheduler: needs --suite NAME (a single run flies here)',
-              file=sys.stderr)
-        return EXIT_USAGE
+        return _bad('--scheduler: needs --suite NAME (a single run flies here)')
     if (args.suite or args.in_process) and args.controller_cmd is None:
         from quad_bsmc.apps.suite import main_from_bringup
-        return main_from_bringup(args)
+        return main_from_bringup(parse_args(argv))
+    if args.domain_id is not None and not 0 <= args.domain_id <= 232:
+        return _bad('--domain-id: must be in 0..232')
+    if args.bag_name is not None and os.path.exists(os.path.join(args.bag_dir, args.bag_name)):
+        return _bad(f'{os.path.abspath(os.path.join(args.bag_dir, args.bag_name))}: bag '
+                    'already exists')
+    t0 = time.monotonic()
+    graph = None
+    # Until run_graph takes them over, SIGINT and SIGTERM end the nodes waiting at their gate
+    # and this process, with one line (the default would leave a traceback, or nodes that
+    # end only when they see their stdin close).
+    handlers = ({s: signal.signal(s, _on_signal) for s in (signal.SIGINT, signal.SIGTERM)}
+                if threading.current_thread() is threading.main_thread() else {})
+    try:
+        if args.controller_cmd is None:   # a user's command may read its params file at once
+            try:
+                graph = prestart(args.bag_dir, not args.realtime, args.domain_id, args.quiet)
+            except ConfigError as exc:
+                return _bad(exc)
+        return _run(argv, graph, t0, handlers)
+    except _Stopped as exc:   # raised only before run_graph took the signals over
+        if graph is not None:
+            graph.abort()
+        print(f'quad_bringup: interrupted by {signal_name(exc.args[0])} before the flight: '
+              'stopped every node before any read its parameters, nothing was written',
+              file=sys.stderr)
+        return EXIT_SIGNAL_BASE + exc.args[0]
+    except BaseException:
+        if graph is not None and graph.gated:
+            graph.abort()
+        raise
+    finally:
+        for s, h in handlers.items():
+            signal.signal(s, h)
+
+
+def _run(argv, graph, t0, handlers):
+    """main() once the nodes are starting (graph: prestart's, or None; handlers: the signal
+    handlers main() replaced, given back once run_graph has begun)."""
+    from quad_bsmc.run_setup import run_of
+    args = parse_args(argv)
     try:
         scn, node_params = build_run(args)
         commands, shared = own_controller(args, node_params)
     except (ConfigError, UsageError) as exc:
-        print(f'quad_bringup: {exc}', file=sys.stderr)
-        return EXIT_USAGE
+        if graph is not None:
+            graph.abort()
+        return _bad(exc)
     law = OWN_LAW if commands else node_params['bsmc_controller']['law']
     stamp = datetime.datetime.now().strftime('%Y%m%d_%H%M%S')
     name = args.bag_name or f'{scn.name}_{law}_{stamp}'
     bag_path = os.path.abspath(os.path.join(args.bag_dir, name))
     if os.path.exists(bag_path):
-        print(f'quad_bringup: {bag_path}: bag already exists', file=sys.stderr)
-        return EXIT_USAGE
-    if args.domain_id is not None and not 0 <= args.domain_id <= 232:
-        print('quad_bringup: --domain-id: must be in 0..232', file=sys.stderr)
-        return EXIT_USAGE
-    t0 = time.monotonic()
+        if graph is not None:
+            graph.abort()
+        return _bad(f'{bag_path}: bag already exists')
     run = run_of(scn, node_params)
     if commands:
         run.update(law=OWN_LAW, controller_cmd=args.controller_cmd)
     started = {n: p for n, p in node_params.items() if n not in (commands or {})}
     code, message, info = run_graph(run, started, bag_path, args.domain_id, args.quiet,
-                                    commands, shared, flying=_load_kernels)
+                                    commands, shared, flying=_load_kernels, graph=graph)
+    for s, h in handlers.items():   # run_graph gave back main()'s: the analysis has the caller's
+        signal.signal(s, h)
     wall = time.monotonic() - t0
     if message:
         print(f'quad_bringup: {message}', file=sys.stderr, flush=True)

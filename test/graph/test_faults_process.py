@@ -25,6 +25,8 @@ import numpy as np
 import pytest
 import yaml
 
+from procs import alive, children_of, processes_of_run, read_bytes as _read
+
 from quad_sim import graph, realtime, recording
 from quad_sim.bag import BagError, BagReader
 from quad_sim.cli import UsageError
@@ -55,48 +57,6 @@ def domain(offset):
 
 
 # -- processes and shared memory ----------------------------------------------------------
-
-def _read(path):
-    try:
-        with open(path, 'rb') as f:
-            return f.read()
-    except OSError:
-        return None
-
-
-def children_of(pid):
-    """Return {pid: cmdline} of the processes whose parent is pid."""
-    out = {}
-    for d in os.listdir('/proc'):
-        if not d.isdigit():
-            continue
-        stat = _read(f'/proc/{d}/stat')
-        cmd = _read(f'/proc/{d}/cmdline')
-        if stat is None or cmd is None:
-            continue
-        if int(stat.rsplit(b')', 1)[1].split()[1]) == pid:
-            out[int(d)] = cmd.replace(b'\0', b' ').decode(errors='replace')
-    return out
-
-
-def alive(pid):
-    """Return True if pid is a process that is not a zombie."""
-    stat = _read(f'/proc/{pid}/stat')
-    return stat is not None and stat.rsplit(b')', 1)[1].split()[0] != b'Z'
-
-
-def processes_of_run(dom, marker):
-    """Return the live processes with ROS_DOMAIN_ID=dom whose command line names marker."""
-    found = []
-    want = f'ROS_DOMAIN_ID={dom}'.encode()
-    for d in os.listdir('/proc'):
-        if not d.isdigit() or int(d) == os.getpid():
-            continue
-        env, cmd = _read(f'/proc/{d}/environ'), _read(f'/proc/{d}/cmdline')
-        if env and cmd and want in env.split(b'\0') and marker.encode() in cmd and alive(d):
-            found.append((int(d), cmd.replace(b'\0', b' ').decode(errors='replace')))
-    return found
-
 
 def is_dds_file(name):
     """Return True for a Fast DDS shared-memory file name."""
@@ -437,6 +397,41 @@ def test_signal_to_bringup_closes_the_bag(tmp_path, sig):
                steps_in_bag=n)
     finally:
         run.kill()
+
+
+@pytest.mark.parametrize('sig', [signal.SIGTERM, signal.SIGINT], ids=['SIGTERM', 'SIGINT'])
+def test_signal_to_bringup_before_the_flight_writes_nothing(tmp_path, sig):
+    """Given the four nodes started and waiting for their parameters (quad_sim.graph.prestart)
+    while quad_bringup still reads its --params-file (a FIFO nobody writes, so it waits
+    there), when quad_bringup gets SIGTERM or SIGINT, then it exits 128 + N with one line,
+    no node is left and nothing is written in the bag folder."""
+    fifo, bags = tmp_path / 'params.fifo', tmp_path / 'bags'
+    os.mkfifo(fifo)
+    bags.mkdir()
+    dom = domain(12 if sig == signal.SIGTERM else 13)
+    p = subprocess.Popen([BRINGUP, '--duration', '1', '--bag-dir', str(bags), '--params-file',
+                          str(fifo), '--domain-id', str(dom)], stdout=subprocess.PIPE,
+                         stderr=subprocess.PIPE, text=True)
+    try:
+        deadline = time.monotonic() + START_TIMEOUT
+        nodes = []
+        while len(nodes) < 4 and p.poll() is None and time.monotonic() < deadline:
+            time.sleep(0.05)
+            nodes = [q for q, cmd in processes_of_run(dom, str(bags)) if q != p.pid]
+        assert len(nodes) == 4 and p.poll() is None, p.stderr.read() if p.poll() else nodes
+        p.send_signal(sig)
+        out, err = p.communicate(timeout=STOP_TIMEOUT)
+        name = signal.Signals(sig).name
+        assert p.returncode == graph.EXIT_SIGNAL_BASE + sig, err
+        assert err.strip().splitlines() == [
+            f'quad_bringup: interrupted by {name} before the flight: stopped every node before '
+            'any read its parameters, nothing was written'], err
+        assert out == ''
+        assert [q for q, _ in processes_of_run(dom, str(bags)) if q != p.pid] == []
+        assert list(bags.iterdir()) == []
+    finally:
+        p.kill()
+        p.communicate()
 
 
 @pytest.mark.bag_contract(slack=1, reason='the state the silent controller never answered')

@@ -10,10 +10,12 @@ import pytest
 import yaml
 
 import domains
+from procs import processes_of_run
 
 from quad_bsmc import closed_loop, metrics
 from quad_bsmc.controllers import default_params
 from quad_bsmc.record import Record
+from quad_sim.cli import PARAMS_GATE_ENV
 from quad_sim.config import defaults, PLANT_SPECS, VEHICLE_SPECS
 from quad_sim.scenarios import get_scenario
 
@@ -127,10 +129,14 @@ def test_graph_two_runs_identical(graph_run, tmp_path):
 
 
 def test_bringup_rejects_bad_input_before_starting(tmp_path):
-    """Bad options give one line and exit 2, and nothing is started or written."""
+    """Bad options give one line and exit 2, and nothing is written: an option checked only
+    once the nodes were starting (quad_sim.graph.prestart: the scenario, the mass, the params
+    file, the law) ends them before their gate opened, and none is left."""
     for extra, text in ((('--scenario', 'nope'), 'unknown scenario'),
                         (('--mass', '-1'), '--mass'),
-                        (('--params-file', str(tmp_path / 'missing.yaml')), 'file not found')):
+                        (('--params-file', str(tmp_path / 'missing.yaml')), 'file not found'),
+                        (('--law', 'nope'), "--law: unknown law 'nope'"),
+                        (('--domain-id', '300'), '--domain-id')):
         res = subprocess.run([sys.executable, '-m', 'quad_bsmc.apps.bringup', '--bag-dir',
                               str(tmp_path), *extra], capture_output=True, text=True,
                              timeout=120)
@@ -138,7 +144,20 @@ def test_bringup_rejects_bad_input_before_starting(tmp_path):
         assert text in res.stderr
         assert 'Traceback' not in res.stderr
         assert len(res.stderr.strip().splitlines()) == 1
+        assert processes_of_run(None, str(tmp_path)) == []
     assert list(tmp_path.iterdir()) == []
+
+
+def test_gated_node_without_its_line_ends_before_ros(tmp_path):
+    """A node started to wait for its parameters (PARAMS_GATE_ENV) whose supervisor ended
+    first (end of file on stdin, or another line) exits 2 without a word and without having
+    made a ROS context: no log file is written."""
+    for stdin in ('', 'something else\n'):
+        env = dict(os.environ, **{PARAMS_GATE_ENV: '1', 'ROS_LOG_DIR': str(tmp_path / 'log')})
+        res = subprocess.run([sys.executable, '-m', 'quad_sim.nodes.trajectory'], input=stdin,
+                             env=env, capture_output=True, text=True, timeout=120)
+        assert (res.returncode, res.stdout, res.stderr) == (2, '', '')
+    assert not (tmp_path / 'log').exists()
 
 
 def test_graph_with_noise_delay_and_lag_equals_in_process(tmp_path):

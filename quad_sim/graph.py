@@ -31,7 +31,7 @@ import tempfile
 import threading
 import time
 
-from quad_sim import failsafe, realtime, recording, yaml_io
+from quad_sim import realtime, recording, yaml_io
 from quad_sim.cli import (EXIT_DIVERGED, EXIT_FAIL, EXIT_OK, EXIT_SILENT, EXIT_USAGE,
                           GRAPH_NODES, PARAMS_GATE_ENV, PARAMS_GATE_LINE, ready_line,
                           signal_name, STEP0_LINE, UsageError)
@@ -629,7 +629,10 @@ def run_graph(run, node_params, bag_path, domain_id=None, quiet=False, commands=
         steps = steps_flown(graph.logs['plant_sim'])
         if steps is not None:
             info['steps'] = steps
-        info.update(failsafe.failsafe_of(graph.logs['plant_sim']))
+        # here, not at the top: quad_sim.failsafe imports numpy, 0.14 s before quad_bringup
+        # could start the nodes (python -X importtime, 2026-12-25)
+        from quad_sim.failsafe import failsafe_of
+        info.update(failsafe_of(graph.logs['plant_sim']))
         if graph.scheduling:   # here, for every return: the DDS listeners' is set at step 0
             info['scheduling'] = dict(graph.scheduling)
         for s, h in old.items():

@@ -148,6 +148,20 @@ def test_bringup_rejects_bad_input_before_starting(tmp_path):
     assert list(tmp_path.iterdir()) == []
 
 
+def test_bringup_reaches_the_start_of_its_nodes_without_numpy():
+    """quad_bringup starts its nodes (quad_sim.graph.prestart) with only its own module and
+    what it imports loaded: none of numpy, numba, SciPy or rclpy, whose imports would come
+    before every node's start (numpy alone 0.14 s here)."""
+    code = ('import sys\n'
+            'import quad_bsmc.apps.bringup\n'
+            'from quad_sim.graph import prestart\n'
+            'print(sorted(m for m in ("numpy", "numba", "scipy", "rclpy") if m in sys.modules))\n')
+    res = subprocess.run([sys.executable, '-P', '-c', code], capture_output=True, text=True,
+                         timeout=120)
+    assert res.returncode == 0, res.stderr[-3000:]
+    assert res.stdout.strip() == '[]'
+
+
 def test_gated_node_without_its_line_ends_before_ros(tmp_path):
     """A node started to wait for its parameters (PARAMS_GATE_ENV) whose supervisor ended
     first (end of file on stdin, or another line) exits 2 without a word and without having

@@ -21,7 +21,14 @@ $(VENV)/bin/python:
 	    echo 'python -m venv failed: installing python3-venv (Debian)'; \
 	    apt-get update -q && apt-get install -y -q python3-venv && $(PYTHON) -m venv $(VENV); }
 
-$(VENV)/.deps: requirements.txt | $(VENV)/bin/python
+# The installer first, pinned: Debian 12's python3 -m venv brings pip 23.0.1 and no wheel, with
+# which `pip install .` fell back to `setup.py install` and put the console scripts only in
+# lib/quad_bsmc/ (setup.cfg's place for colcon), not in .venv/bin/ (29 tests failed on a clean
+# checkout built with /usr/bin/python3.11, 2026-12-25). The package is then built with these
+# (--no-build-isolation), not with whatever setuptools the index serves that day.
+BUILD_TOOLS := pip==25.3 setuptools==80.9.0 wheel==0.45.1
+$(VENV)/.deps: requirements.txt Makefile | $(VENV)/bin/python
+	$(PY) -m pip install -q --disable-pip-version-check $(BUILD_TOOLS)
 	$(PY) -m pip install -q --disable-pip-version-check -r requirements.txt
 	touch $@
 
@@ -32,7 +39,7 @@ $(VENV)/.deps: requirements.txt | $(VENV)/bin/python
 # again, and every node process compiled the package's sources at start, 0.2-0.4 s of CPU each
 # (measured 2026-12-25, importing the four nodes' modules: 1.02-1.08 s without, 0.60-0.65 s with).
 $(VENV)/.installed: $(VENV)/.deps $(SOURCES)
-	$(PY) -m pip install -q --disable-pip-version-check --no-deps --force-reinstall .
+	$(PY) -m pip install -q --disable-pip-version-check --no-deps --no-build-isolation --force-reinstall .
 	rm -rf build quad_bsmc.egg-info $(NUMBA_CACHE_DIR)
 	find $(VENV)/lib -path '*site-packages/quad_*/__pycache__/*' -name '*.nb[ic]' -delete
 	touch $@

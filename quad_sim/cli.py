@@ -54,6 +54,18 @@ class UsageParser(argparse.ArgumentParser):
         """Print one line pointing at --help and exit 2."""
         self.exit(EXIT_USAGE, f'{self.prog}: {message} (see --help)\n')
 
+    def print_help(self, file=None):
+        """argparse's help, flushed here: into a closed pipe (| head) it ends quietly. Left to
+        the interpreter's exit, a buffered stdout (PYTHONUNBUFFERED unset) failed there with
+        "Exception ignored ... BrokenPipeError" and exit 120 (a clean-environment CI run,
+        2026-12-25)."""
+        import sys
+        try:
+            super().print_help(file)
+            (file or sys.stdout).flush()
+        except BrokenPipeError:
+            quiet_closed_stdout()
+
     def _check_value(self, action, value):
         # argparse's own check, with unknown_text's message (its name is stable since 3.2)
         if action.choices is not None and value not in action.choices:

@@ -306,13 +306,16 @@ def _quad_param():
 
 def test_closed_pipe_ends_quietly(live):
     """quad_param list bsmc_controller into a pipe whose reader has quit (| head): exit 0,
-    nothing on stderr (it was a BrokenPipeError traceback); --help likewise."""
+    nothing on stderr (it was a BrokenPipeError traceback); --help likewise, with stdout
+    buffered (PYTHONUNBUFFERED unset, as in a clean environment: the help's flush at exit
+    failed there)."""
+    env = {k: v for k, v in os.environ.items() if k != 'PYTHONUNBUFFERED'}
     for argv in (['list', 'bsmc_controller'], ['--help']):
         r, w = os.pipe()
         os.close(r)
         try:
             res = subprocess.run([_quad_param(), *argv], stdout=w, stderr=subprocess.PIPE,
-                                 text=True, timeout=60, env=dict(os.environ))
+                                 text=True, timeout=60, env=env)
         finally:
             os.close(w)
         assert (res.returncode, res.stderr) == (0, ''), argv

@@ -255,6 +255,7 @@ class Graph:
             os.remove(self.params_path)
         except OSError:   # not written (no file, the folder unusable: the caller says so)
             pass
+        self.gated = False
 
     def wait_started(self, abort):
         """
@@ -445,6 +446,14 @@ def check_command(text, option='--controller-cmd'):
     return argv
 
 
+def loop_fifo(lockstep, commands=None):
+    """Return node -> the SCHED_FIFO priority of the loop's package nodes in a real-time run
+    ({} in lockstep, or where config/realtime.yaml gives none; a user's command keeps the
+    normal scheduler). :raises ConfigError: a bad config/realtime.yaml"""
+    prio = None if lockstep else realtime.fifo_priority()
+    return {n: prio for n in realtime.LOOP_NODES if n not in (commands or {})} if prio else {}
+
+
 def prestart(bag_dir, lockstep, domain_id=None, quiet=False, localhost=False):
     """
     Start the package's four nodes before their parameters exist, for run_graph(graph=...):
@@ -460,13 +469,10 @@ def prestart(bag_dir, lockstep, domain_id=None, quiet=False, localhost=False):
     :param bag_dir: the folder of the bag (the params file is written there, as run_graph's)
     :param lockstep: the run's mode (real time: the loop's nodes get SCHED_FIFO at start)
     """
-    fifo = {}
-    if not lockstep:
-        prio = realtime.fifo_priority()
-        if prio:
-            fifo = {n: prio for n in realtime.LOOP_NODES}
-    params_path = os.path.join(os.path.abspath(bag_dir), f'.quad_bringup_{os.getpid()}.params.yaml')
-    graph = Graph(params_path, node_env(domain_id, localhost), quiet, fifo=fifo, gated=True)
+    params_path = os.path.join(os.path.abspath(bag_dir),
+                               f'.quad_bringup_{os.getpid()}.params.yaml')
+    graph = Graph(params_path, node_env(domain_id, localhost), quiet, fifo=loop_fifo(lockstep),
+                  gated=True)
     try:
         for n in START_ORDER:
             graph.start(n)
@@ -517,11 +523,8 @@ def run_graph(run, node_params, bag_path, domain_id=None, quiet=False, commands=
         node_params = dict(node_params, plant_sim=dict(
             {'match_timeout': READY_TIMEOUT}, **node_params['plant_sim']))
         write_params(params_path, node_params, bag_path, shared)
-        fifo = {}
-        if not node_params['plant_sim'].get('lockstep', True):
-            prio = realtime.fifo_priority()
-            if prio:
-                fifo = {n: prio for n in realtime.LOOP_NODES if n not in (commands or {})}
+        if not early:
+            fifo = loop_fifo(node_params['plant_sim'].get('lockstep', True), commands)
     except (UsageError, ConfigError) as exc:
         if early:
             graph.abort()
@@ -548,12 +551,13 @@ def run_graph(run, node_params, bag_path, domain_id=None, quiet=False, commands=
         # its kernels on a busy machine is late, not silent)
         if early:
             graph.open_gate()
-        for n in () if early else START_ORDER:
-            if stopping['sig'] is None:
-                try:
-                    graph.start(n)
-                except OSError as exc:   # a user's command that cannot be run
-                    return EXIT_USAGE, f'{graph.labels[n]}: cannot start: {exc}', info
+        else:
+            for n in START_ORDER:
+                if stopping['sig'] is None:
+                    try:
+                        graph.start(n)
+                    except OSError as exc:   # a user's command that cannot be run
+                        return EXIT_USAGE, f'{graph.labels[n]}: cannot start: {exc}', info
         if graph.fifo_refused:
             why = next(iter(graph.fifo_refused.values()))
             print(f'quad_bringup: real-time scheduling (SCHED_FIFO) refused for '

@@ -197,34 +197,29 @@ def main(argv=None):
               'stopped every node before any read its parameters, nothing was written',
               file=sys.stderr)
         return EXIT_SIGNAL_BASE + exc.args[0]
-    except BaseException:
+    finally:   # any way out with the gate still closed: nothing flew, the nodes go
         if graph is not None and graph.gated:
             graph.abort()
-        raise
-    finally:
         for s, h in handlers.items():
             signal.signal(s, h)
 
 
 def _run(argv, graph, t0, handlers):
-    """main() once the nodes are starting (graph: prestart's, or None; handlers: the signal
-    handlers main() replaced, given back once run_graph has begun)."""
+    """main() once the nodes are starting (graph: prestart's, or None; main() aborts it if
+    this returns or raises with its gate closed; handlers: the signal handlers main()
+    replaced, given back once run_graph has returned)."""
     from quad_bsmc.run_setup import run_of
     args = parse_args(argv)
     try:
         scn, node_params = build_run(args)
         commands, shared = own_controller(args, node_params)
     except (ConfigError, UsageError) as exc:
-        if graph is not None:
-            graph.abort()
         return _bad(exc)
     law = OWN_LAW if commands else node_params['bsmc_controller']['law']
     stamp = datetime.datetime.now().strftime('%Y%m%d_%H%M%S')
     name = args.bag_name or f'{scn.name}_{law}_{stamp}'
     bag_path = os.path.abspath(os.path.join(args.bag_dir, name))
     if os.path.exists(bag_path):
-        if graph is not None:
-            graph.abort()
         return _bad(f'{bag_path}: bag already exists')
     run = run_of(scn, node_params)
     if commands:

@@ -42,9 +42,10 @@ print(jit.JIT, bare(1.0), with_options(2.0), type(trajectories.traj_eval).__name
 """
 
 
-def _run(script, **env):
-    res = subprocess.run([sys.executable, '-P', '-c', script], env={**os.environ, **env},
-                         capture_output=True, text=True, timeout=120)
+def _run(script, env, timeout=120):
+    """Run script in a fresh interpreter with env; return its stdout's lines."""
+    res = subprocess.run([sys.executable, '-P', '-c', script], env=env, capture_output=True,
+                         text=True, timeout=timeout)
     assert res.returncode == 0, res.stderr
     return res.stdout.split('\n')
 
@@ -54,10 +55,7 @@ def test_compiled_kernels_skip_numbas_blas_probe_and_blas_still_compiles():
     refused, _HAVE_BLAS False); a kernel calling np.dot still compiles afterwards, numba then
     importing SciPy for it, and computes 0*0 + 1*1 + 2*2."""
     env = {k: v for k, v in os.environ.items() if k != 'NUMBA_DISABLE_JIT'}
-    res = subprocess.run([sys.executable, '-P', '-c', _COMPILED], env=env,
-                         capture_output=True, text=True, timeout=300)
-    assert res.returncode == 0, res.stderr
-    first, second = res.stdout.split('\n')[:2]
+    first, second = _run(_COMPILED, env, timeout=300)[:2]
     assert first == 'CPUDispatcher False False'
     assert second == '5.0 True'
 
@@ -66,7 +64,7 @@ def test_compiled_kernels_skip_numbas_blas_probe_and_blas_still_compiles():
 def test_disable_jit_gives_the_plain_functions_without_numba(value, jit):
     """NUMBA_DISABLE_JIT read as numba reads it (an integer, else the default 0): nonzero,
     njit returns the function itself, bare or with options, and numba is not imported."""
-    out = _run(_PLAIN, NUMBA_DISABLE_JIT=value)[0].split()
+    out = _run(_PLAIN, dict(os.environ, NUMBA_DISABLE_JIT=value))[0].split()
     if jit:
         assert out == ['True', '2.0', '4.0', 'CPUDispatcher', 'True']
     else:
